@@ -1,0 +1,188 @@
+"""Feeding and Drinking: deliver particles held in a tool to the seated person's mouth.
+
+Both tasks share the scene (wheelchair, person with a controllable head and
+neck), the observation layout and the particle rules; they differ in the tool,
+the particle lattice, the rewards per particle and Drinking's cup-tilt term.
+"""
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+import pybullet as p
+
+from humanaware_envs.bodies import furniture, human as human_body, tools
+from humanaware_envs.bodies.human import Human
+from humanaware_envs.particles import ParticleEvents, Particles
+from humanaware_envs.preferences import HIGH_FORCE_THRESHOLD
+from humanaware_envs.tasks.base import AssistiveEnv, StepTerms
+
+HEAD_START_DEGREES = 30.0
+
+
+class MouthDeliveryEnv(AssistiveEnv):
+    """Shared machinery of Feeding and Drinking (robot obs 25, human obs 23, human acts 4)."""
+
+    human_joints = human_body.HEAD_JOINTS
+    tremor_degrees = 20.0
+    robot_obs_size = 25
+    human_obs_size = 23
+    wheelchair_position = furniture.WHEELCHAIR_POSITION
+
+    particles_per_axis: ClassVar[int]
+    lattice_origin: ClassVar[tuple[float, float, float]]
+    settle_steps: ClassVar[int]
+    mouth_reward: ClassVar[float]
+    spill_penalty: ClassVar[float]
+    success_count: ClassVar[int]
+
+    # ---------------------------------------------------------------- scene
+    def _human_base_pose(self, gender: str):
+        return human_body.wheelchair_base_position(gender), (0.0, 0.0, 0.0, 1.0)
+
+    def _human_start_angles(self, human: Human, rng: np.random.Generator) -> dict[int, float]:
+        angles = dict(human_body.SEATED_POSE)
+        head = np.deg2rad(rng.uniform(-HEAD_START_DEGREES, HEAD_START_DEGREES, 3))
+        angles.update(zip(human_body.HEAD_JOINTS[1:], head))
+        angles[human_body.HEAD_JOINTS[0]] = 0.0  # the neck starts straight
+        return angles
+
+    def _build_furniture(self) -> list[int]:
+        return [furniture.wheelchair(self.client)]
+
+    def _build_task_objects(self) -> None:
+        self.particles = Particles(self.world, self.particles_per_axis, self.lattice_origin)
+        self._events = ParticleEvents()
+        self._tool_force = 0.0
+        self._robot_force = 0.0
+
+    def placement_goals(self):
+        mouth = self.human.mouth_position()
+        start = [(self._ee_goal, self.task_orientation), (mouth, None)]
+        return start, [(mouth, self.task_orientation)]
+
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        self.particles.reset(self.tool_pose()[0])
+        self.settle(self.settle_steps)
+        self._measure_forces()
+
+    # ----------------------------------------------------------------- step
+    def _measure_forces(self) -> None:
+        self._tool_force = self.world.normal_force(self.tool, self.human.body)
+        self._robot_force = self.robot_force_on_human()
+
+    def _inside_tool(self, positions: np.ndarray) -> np.ndarray | None:
+        """Particles inside the tool are exempt from the mouth and spill checks (cup only)."""
+        return None
+
+    def _task_step(self) -> StepTerms:
+        self._measure_forces()
+        mouth = self.human.mouth_position()
+        events = self.particles.update(mouth, self.tool, self.human.body, self._inside_tool)
+        distance = float(np.linalg.norm(mouth - self.delivery_point()))
+        reward = -distance + self.mouth_reward * events.entered_mouth - self.spill_penalty * events.spilled
+        reward += self._extra_reward()
+        tool_force = self._tool_force
+        features = np.array([
+            -np.linalg.norm(self.robot.ee_velocity()),
+            -(self._robot_force + tool_force),  # the tool touching the face counts as non-target
+            -tool_force if tool_force >= HIGH_FORCE_THRESHOLD else 0.0,
+            -events.hit,
+            -events.mouth_speed,
+        ])
+        progress = self.particles.in_mouth
+        return StepTerms(reward, features, progress >= self.success_count, progress)
+
+    def delivery_point(self) -> np.ndarray:
+        """The point of the tool that should reach the mouth."""
+        return self.tool_pose()[0]
+
+    def _extra_reward(self) -> float:
+        return 0.0
+
+    def _observe(self) -> tuple[np.ndarray, np.ndarray]:
+        tool_pos, tool_orn = self.tool_pose()
+        mouth = self.human.mouth_position()
+        head_pos, head_orn = self.human.link_pose(human_body.HEAD)
+        blocks = []
+        for frame in (self.in_robot_frame, self.in_human_frame):
+            t_pos, t_orn = frame(tool_pos, tool_orn)
+            m_pos, _ = frame(mouth)
+            h_pos, h_orn = frame(head_pos, head_orn)
+            blocks.append((t_pos, t_orn, t_pos - m_pos, h_pos, h_orn))
+        (rt, ro, rd, rh, rho), (ht, ho, hd, hh, hho) = blocks
+        robot_obs = np.concatenate([rt, ro, rd, self.robot_joint_observation(), rh, rho, [self._tool_force]])
+        human_obs = np.concatenate(
+            [ht, ho, hd, self.human.joint_angles(), hh, hho, [self._robot_force, self._tool_force]]
+        )
+        return robot_obs.astype(np.float32), human_obs.astype(np.float32)
+
+
+class FeedingEnv(MouthDeliveryEnv):
+    """Feed 8 food particles from a spoon; success when at least 6 reach the mouth."""
+
+    task = "feeding"
+    motor_gain = 0.025
+    ee_start = (-0.15, -0.65, 1.15)
+    particles_per_axis = 2
+    lattice_origin = (-0.005, 0.0, 0.01)
+    settle_steps = 25
+    mouth_reward = 20.0
+    spill_penalty = 5.0
+    success_count = 6
+    tool_reach = tools.SPOON_REACH
+    bowl_position = (-0.15, -0.65, 0.75)
+
+    def _build_furniture(self) -> list[int]:
+        self.table = furniture.table(self.client)
+        self.bowl = furniture.bowl(self.client, self.bowl_position)
+        return super()._build_furniture() + [self.table]
+
+    def _build_tool(self) -> int:
+        return tools.spoon(self.client)
+
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        offset = np.array([*rng.uniform(-0.05, 0.05, 2), 0.0])
+        p.resetBasePositionAndOrientation(
+            self.bowl, (np.asarray(self.bowl_position) + offset).tolist(), (0, 0, 0, 1), physicsClientId=self.client
+        )
+        super()._reset_task(rng)
+
+
+class DrinkingEnv(MouthDeliveryEnv):
+    """Pour 64 water particles from a cup; success when at least 48 reach the mouth."""
+
+    task = "drinking"
+    motor_gain = 0.005
+    solver_substeps = 4
+    solver_iterations = 10
+    ee_start = (-0.2, -0.5, 1.1)
+    particles_per_axis = 4
+    lattice_origin = (-0.02, -0.02, 0.075)
+    settle_steps = 50
+    mouth_reward = 10.0
+    spill_penalty = 1.0
+    success_count = 48
+    tilt_weight = 0.1
+    tool_reach = tools.CUP_REACH
+
+    def _build_tool(self) -> int:
+        return tools.cup(self.client)
+
+    def delivery_point(self) -> np.ndarray:
+        pos, orn = self.tool_pose()
+        return np.asarray(p.multiplyTransforms(pos, orn, tools.CUP_TOP, (0, 0, 0, 1))[0])
+
+    def _extra_reward(self) -> float:
+        """Assistive Gym's tilt term: roll of the cup frame (cup ∘ Rx(π/2)) against π/2."""
+        pos, orn = self.tool_pose()
+        _, frame = p.multiplyTransforms(pos, orn, (0, 0, 0), p.getQuaternionFromEuler((np.pi / 2, 0, 0)))
+        roll = p.getEulerFromQuaternion(frame)[0]
+        return -self.tilt_weight * abs(roll - np.pi / 2)
+
+    def _inside_tool(self, positions: np.ndarray) -> np.ndarray:
+        pos, orn = self.tool_pose()
+        rot = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        local = (positions - pos) @ rot  # world -> cup frame (rows times R = R^T applied)
+        bottom, top = tools.CUP_BOTTOM[2], tools.CUP_TOP[2]
+        return (np.hypot(local[:, 0], local[:, 1]) < tools.CUP_RADIUS) & (local[:, 2] > bottom) & (local[:, 2] < top)

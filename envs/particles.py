@@ -83,11 +83,11 @@ class Particles:
         return np.array([p.getBasePositionAndOrientation(int(self.ids[i]), physicsClientId=c)[0] for i in indices])
 
     def update(self, mouth: np.ndarray, tool: int, human: int,
-               inside_tool: Callable[[np.ndarray], np.ndarray] | None = None) -> ParticleEvents:
+               inside_tool: Callable[[np.ndarray], np.ndarray]) -> ParticleEvents:
         """Score this step: mouth entries, spills and hits (Assistive Gym's rules).
 
-        :param inside_tool: optional predicate on (n, 3) positions; particles inside the
-            tool (Drinking's cup) are skipped by the mouth and spill checks.
+        :param inside_tool: predicate on (n, 3) positions; particles inside the tool
+            (Drinking's cup) are skipped by the mouth and spill checks.
         """
         c = self.world.client
         events = ParticleEvents()
@@ -100,7 +100,7 @@ class Particles:
         spilled = np.zeros(self.count, dtype=bool)
         if len(live_idx):
             pos = self.positions(live_idx)
-            check = np.ones(len(live_idx), dtype=bool) if inside_tool is None else ~inside_tool(pos)
+            check = ~inside_tool(pos)
             near_mouth = np.linalg.norm(pos - mouth, axis=1) < MOUTH_RADIUS
             for k, i in enumerate(live_idx):
                 if not check[k]:

@@ -89,21 +89,25 @@ def _reached(env: "AssistiveEnv", pos: np.ndarray, orn: np.ndarray | None) -> bo
 
 
 def _solve(env: "AssistiveEnv", rng: np.random.Generator, pos: np.ndarray, orn: np.ndarray | None) -> tuple[np.ndarray, bool]:
+    """IK from a random start towards a random rest pose (a random restart)."""
     robot = env.robot
-    robot.set_arm(np.clip(np.zeros(7), robot.lower, robot.upper))
-    rest = rng.uniform(np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi))
-    q = robot.ik(pos, orn, rest=rest)
+    lower, upper = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+    robot.set_arm(rng.uniform(lower, upper))
+    q = robot.ik(pos, orn, rest=rng.uniform(lower, upper))
     robot.set_arm(q)
     return q, _reached(env, pos, orn)
 
 
 def _in_collision(env: "AssistiveEnv") -> bool:
+    """Robot or tool touching the person or furniture (links the env exempts aside)."""
     env._place_tool()
     c = env.client
-    for body in (env.robot.body, env.tool):
-        for obstacle in env.obstacles + [env.human.body]:
-            if p.getClosestPoints(body, obstacle, 0.0, physicsClientId=c):
-                return True
+    for obstacle in env.obstacles + [env.human.body]:
+        if p.getClosestPoints(env.tool, obstacle, 0.0, physicsClientId=c):
+            return True
+        first_link = env.exempt_robot_links.get(obstacle, -1)
+        if any(pt[3] >= first_link for pt in p.getClosestPoints(env.robot.body, obstacle, 0.0, physicsClientId=c)):
+            return True
     return False
 
 

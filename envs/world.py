@@ -34,13 +34,16 @@ class PhysicsWorld:
         p.setTimeStep(TIME_STEP, physicsClientId=c)
         p.setRealTimeSimulation(0, physicsClientId=c)
         p.setPhysicsEngineParameter(
-            numSubSteps=solver_substeps, numSolverIterations=solver_iterations, physicsClientId=c
+            numSubSteps=solver_substeps, numSolverIterations=solver_iterations,
+            deterministicOverlappingPairs=1,  # contact order independent of the broadphase's history
+            physicsClientId=c,
         )
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
         plane_visual = p.createVisualShape(
-            p.GEOM_PLANE, rgbaColor=[0.85, 0.85, 0.85, 1.0], physicsClientId=c
+            p.GEOM_BOX, halfExtents=[5, 5, 0.001], visualFramePosition=[0, 0, -0.001],
+            rgbaColor=[0.85, 0.85, 0.85, 1.0], physicsClientId=c,
         )
         self.ground = p.createMultiBody(0, plane, plane_visual, physicsClientId=c)
         self._gravity: dict[str, list[tuple[int, int, tuple[float, float, float]]]] = {}

@@ -274,6 +274,7 @@ def write_urdf(name: str, xml: str) -> Path:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(xml)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; the cache is readable like any URDF
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

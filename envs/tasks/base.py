@@ -30,6 +30,7 @@ ACTION_PENALTY = 0.01
 IMPAIRMENTS = ("none", "limits", "weakness", "tremor")
 GENDERS = ("male", "female")
 EE_START_NOISE = 0.05
+PARK_POSITION = (0.0, 60.0, 50.0)  # where the robot waits between episodes (far from everything)
 
 
 @dataclass
@@ -113,6 +114,7 @@ class AssistiveEnv(gym.Env):
             human.park()
         self.human = self.humans["male"]
         self.robot = Robot(c, robot, self.task)
+        self.exempt_robot_links: dict[int, int] = {}  # obstacle -> first robot link that may not touch it
         arm = self.robot.spec.arms[self.robot.side]
         self.task_orientation = np.array(p.getQuaternionFromEuler(arm.task_orientation[self.task]))
         self.obstacles: list[int] = self._build_furniture()
@@ -120,8 +122,10 @@ class AssistiveEnv(gym.Env):
         self._attach_tool()
         self._build_task_objects()
         p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1, physicsClientId=c)
-        # Restored at every reset: poses, velocities and the solver's contact cache,
-        # so that an episode depends only on its seed, not on the episodes before it.
+        # Restored at every reset. Robot and tool are saved away from everything, so the
+        # collision pass after the restore finds no pair and drops the last episode's contacts.
+        self.robot.set_base_pose(PARK_POSITION, (0, 0, 0, 1))
+        self._place_tool()
         self._initial_state = p.saveState(physicsClientId=c)
 
         n_human = len(self.human_joints)
@@ -174,12 +178,13 @@ class AssistiveEnv(gym.Env):
         meshes, which our generated bodies do not share.  So the offset is derived:
         the tool sits ``tool_reach`` ahead of the end effector along its approach
         axis and, when the end effector holds the task orientation, the tool is
-        upright with its body +x axis along the horizontal approach direction.
+        upright (body +z up) with its body +y axis along the horizontal approach
+        direction (the spoon's handle points back along -y, into the gripper).
         """
         approach = self._approach_axis()
         rotation = np.asarray(p.getMatrixFromQuaternion(self.task_orientation)).reshape(3, 3)
         ahead = rotation @ approach
-        yaw = np.arctan2(ahead[1], ahead[0]) if np.hypot(ahead[0], ahead[1]) > 0.3 else 0.0
+        yaw = np.arctan2(ahead[1], ahead[0]) - np.pi / 2 if np.hypot(ahead[0], ahead[1]) > 0.3 else 0.0
         upright = p.getQuaternionFromEuler((0.0, 0.0, yaw))
         _, inverse = p.invertTransform((0, 0, 0), self.task_orientation)
         _, orn = p.multiplyTransforms((0, 0, 0), inverse, (0, 0, 0), upright)
@@ -216,6 +221,11 @@ class AssistiveEnv(gym.Env):
             raise RuntimeError("reset() called on a closed env")
         rng = self.np_random
         p.restoreState(stateId=self._initial_state, physicsClientId=self.client)
+        # Contact pairs of the last episode survive restoreState; one collision pass over the
+        # restored (parked) scene drops them, so their cached impulses cannot warm-start this one.
+        p.performCollisionDetection(physicsClientId=self.client)
+        p.removeConstraint(self._tool_constraint, physicsClientId=self.client)
+        self._create_tool_constraint()
         self._steps = 0
         self.world.set_ground_friction(float(rng.uniform(0.025, 0.5)))
         gender = self.gender_mode if self.gender_mode != "random" else GENDERS[rng.integers(2)]
@@ -229,12 +239,19 @@ class AssistiveEnv(gym.Env):
         self.robot.set_base_pose(placement.base_position, placement.base_orientation)
         self.robot.prepare()
         self.robot.set_arm(placement.arm_angles)
-        self.robot.set_arm(self.robot.ik(self._ee_goal, self.task_orientation, rest=placement.arm_angles))
+        self._reach(self._ee_goal, rest=placement.arm_angles)
         self._place_tool()
         self._hold_pose()
         self._reset_task(rng)
         robot_obs, human_obs = self._observe()
         return {"robot": robot_obs, "human": human_obs}, {}
+
+    def _reach(self, goal: np.ndarray, rest: np.ndarray, rounds: int = 4, tolerance: float = 0.005) -> None:
+        """Set the arm by repeated IK until the end effector is at ``goal`` in the task orientation."""
+        for _ in range(rounds):
+            self.robot.set_arm(self.robot.ik(goal, self.task_orientation, rest=rest))
+            if np.linalg.norm(self.robot.ee_pose()[0] - goal) < tolerance:
+                break
 
     def _place_human(self, gender: str) -> None:
         if self.human.gender != gender:
@@ -259,17 +276,22 @@ class AssistiveEnv(gym.Env):
 
     def _attach_tool(self) -> None:
         c = self.client
-        pos, orn = self._tool_pose_offset()
-        self._tool_offset = (pos, orn)
+        self._tool_offset = self._tool_pose_offset()
+        self._create_tool_constraint()
+        for link in range(-1, p.getNumJoints(self.robot.body, physicsClientId=c)):
+            for tool_link in range(-1, p.getNumJoints(self.tool, physicsClientId=c)):
+                p.setCollisionFilterPair(self.robot.body, self.tool, link, tool_link, 0, physicsClientId=c)
+
+    def _create_tool_constraint(self) -> None:
+        """The fixed grip; re-created each episode so no solver warm-start carries over."""
+        c = self.client
+        pos, orn = self._tool_offset
         self._tool_constraint = p.createConstraint(
             self.robot.body, self.robot.ee_link, self.tool, -1, p.JOINT_FIXED, (0, 0, 0),
             parentFramePosition=pos.tolist(), childFramePosition=(0, 0, 0),
             parentFrameOrientation=orn.tolist(), physicsClientId=c,
         )
         p.changeConstraint(self._tool_constraint, maxForce=500, physicsClientId=c)
-        for link in range(-1, p.getNumJoints(self.robot.body, physicsClientId=c)):
-            for tool_link in range(-1, p.getNumJoints(self.tool, physicsClientId=c)):
-                p.setCollisionFilterPair(self.robot.body, self.tool, link, tool_link, 0, physicsClientId=c)
 
     def _place_tool(self) -> None:
         ee_pos, ee_orn = self.robot.ee_pose()

@@ -19,6 +19,8 @@ WIPE_REWARD = 5.0
 SUCCESS_FRACTION = 0.3
 START_JITTER = 0.1  # rad, every joint of the person at reset
 SETTLE_STEPS = 20  # let the arm come to rest on the bed under the person's gravity
+WIPER_REACH = 0.02  # metres from the end effector to the wiper's base frame
+SETTLED_CHEST_Z = 0.90
 ARM_POINTS = (human_body.RIGHT_SHOULDER, human_body.RIGHT_ELBOW, human_body.RIGHT_WRIST)
 
 
@@ -38,18 +40,21 @@ class BedBathingEnv(AssistiveEnv):
     ee_start = (-0.6, 0.2, 1.0)
     robot_obs_size = 24
     human_obs_size = 28
-    tool_reach = tools.WIPER_REACH
+    tool_reach = WIPER_REACH
     camera = {"target": (-0.2, 0.2, 0.8), "distance": 1.9, "yaw": 80.0, "pitch": -35.0}
 
     def _human_base_pose(self, gender: str):
-        return human_body.bed_base_pose(gender)
+        """The reference spawns the chest at z 0.95 and lets the body drop onto the mattress;
+        ours is placed at the height that body settles to (chest z 0.90), so no drop is needed."""
+        x, y, _ = human_body.BED_BASE_POS
+        return (x, y, SETTLED_CHEST_Z), human_body.BED_BASE_ORN
 
     def _human_start_angles(self, human: Human, rng: np.random.Generator) -> dict[int, float]:
-        joints = human_body.MOVABLE_JOINTS
+        joints = [j for j in range(human_body.NUM_JOINTS) if j != human_body.FIXED_JOINT]
         return dict(zip(joints, rng.uniform(-START_JITTER, START_JITTER, len(joints))))
 
     def _build_furniture(self) -> list[int]:
-        return [furniture.bed(self.client)]
+        return [furniture.hospital_bed(self.client)]
 
     def _build_tool(self) -> int:
         return tools.wiper(self.client)

@@ -18,6 +18,10 @@ from humanaware_envs.preferences import HIGH_FORCE_THRESHOLD
 from humanaware_envs.tasks.base import AssistiveEnv, StepTerms
 
 HEAD_START_DEGREES = 30.0
+CUP_CHECK_RADIUS = 0.05  # water within this radius of the cup axis is still in the cup
+MOUNT_LINKS = 3  # robot links (after the base) that may overlap the wheelchair they are mounted on
+SPOON_REACH = 0.12  # metres from the end effector to the spoon's bowl
+CUP_REACH = 0.06  # metres from the end effector to the cup's axis
 
 
 class MouthDeliveryEnv(AssistiveEnv):
@@ -27,7 +31,7 @@ class MouthDeliveryEnv(AssistiveEnv):
     tremor_degrees = 20.0
     robot_obs_size = 25
     human_obs_size = 23
-    wheelchair_position = furniture.WHEELCHAIR_POSITION
+    wheelchair_position = furniture.WHEELCHAIR_POS
 
     particles_per_axis: ClassVar[int]
     lattice_origin: ClassVar[tuple[float, float, float]]
@@ -38,7 +42,7 @@ class MouthDeliveryEnv(AssistiveEnv):
 
     # ---------------------------------------------------------------- scene
     def _human_base_pose(self, gender: str):
-        return human_body.wheelchair_base_position(gender), (0.0, 0.0, 0.0, 1.0)
+        return human_body.SPECS[gender].wheelchair_base, (0.0, 0.0, 0.0, 1.0)
 
     def _human_start_angles(self, human: Human, rng: np.random.Generator) -> dict[int, float]:
         angles = dict(human_body.SEATED_POSE)
@@ -48,7 +52,13 @@ class MouthDeliveryEnv(AssistiveEnv):
         return angles
 
     def _build_furniture(self) -> list[int]:
-        return [furniture.wheelchair(self.client)]
+        chair = furniture.wheelchair(self.client)
+        if self.robot.spec.arms[self.robot.side].wheelchair_mounted[self.task]:
+            # the mount: the arm's base and shoulder links sit in the chair's armrest
+            for link in range(-1, MOUNT_LINKS):
+                p.setCollisionFilterPair(self.robot.body, chair, link, -1, 0, physicsClientId=self.client)
+            self.exempt_robot_links[chair] = MOUNT_LINKS
+        return [chair]
 
     def _build_task_objects(self) -> None:
         self.particles = Particles(self.world, self.particles_per_axis, self.lattice_origin)
@@ -71,9 +81,9 @@ class MouthDeliveryEnv(AssistiveEnv):
         self._tool_force = self.world.normal_force(self.tool, self.human.body)
         self._robot_force = self.robot_force_on_human()
 
-    def _inside_tool(self, positions: np.ndarray) -> np.ndarray | None:
-        """Particles inside the tool are exempt from the mouth and spill checks (cup only)."""
-        return None
+    def _inside_tool(self, positions: np.ndarray) -> np.ndarray:
+        """Particles inside the tool are exempt from the mouth and spill checks (the cup's water)."""
+        return np.zeros(len(positions), dtype=bool)
 
     def _task_step(self) -> StepTerms:
         self._measure_forces()
@@ -130,8 +140,8 @@ class FeedingEnv(MouthDeliveryEnv):
     mouth_reward = 20.0
     spill_penalty = 5.0
     success_count = 6
-    tool_reach = tools.SPOON_REACH
-    bowl_position = (-0.15, -0.65, 0.75)
+    tool_reach = SPOON_REACH
+    bowl_position = furniture.BOWL_POS
 
     def _build_furniture(self) -> list[int]:
         self.table = furniture.table(self.client)
@@ -164,7 +174,7 @@ class DrinkingEnv(MouthDeliveryEnv):
     spill_penalty = 1.0
     success_count = 48
     tilt_weight = 0.1
-    tool_reach = tools.CUP_REACH
+    tool_reach = CUP_REACH
 
     def _build_tool(self) -> int:
         return tools.cup(self.client)
@@ -185,4 +195,4 @@ class DrinkingEnv(MouthDeliveryEnv):
         rot = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
         local = (positions - pos) @ rot  # world -> cup frame (rows times R = R^T applied)
         bottom, top = tools.CUP_BOTTOM[2], tools.CUP_TOP[2]
-        return (np.hypot(local[:, 0], local[:, 1]) < tools.CUP_RADIUS) & (local[:, 2] > bottom) & (local[:, 2] < top)
+        return (np.hypot(local[:, 0], local[:, 1]) < CUP_CHECK_RADIUS) & (local[:, 2] > bottom) & (local[:, 2] < top)

@@ -1,0 +1,141 @@
+"""Hand-held tools from primitive boxes and cylinders (no meshes).
+
+Every tool is one multibody with a dynamic base; the env attaches it to the gripper with a fixed
+constraint and keeps its gravity at 0. Frames are documented in ``TOOL_CANONICAL``.
+
+Spoon and cup frames versus the reference meshes: the reference spoon and cup meshes have their
+"up" axis (bowl opening, cup axis) along mesh +y and the spoon handle along mesh +z. Ours are that
+frame rotated so that up is +z: ``our_orientation = reference_orientation ∘ UPSTREAM_TO_BODY[tool]``
+with the same origin. Compose the reference attachment RPY offsets (section 1.7) with
+``UPSTREAM_TO_BODY`` to hold our tools exactly as the reference robots hold theirs. The wiper is
+the reference URDF itself (identity).
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import pybullet as p
+
+__all__ = ["TOOL_CANONICAL", "UPSTREAM_TO_BODY", "CUP_BOTTOM", "CUP_TOP", "CUP_INNER_RADIUS",
+           "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK", "spoon", "cup", "wiper"]
+
+TOOL_CANONICAL: dict[str, str] = {
+    "spoon": "bowl centred on the body origin, plate top at z +0.0015, opening towards body +z, "
+             "rims up to z 0.012; handle along body -y (y -0.029 to -0.149, at z +0.012). "
+             "Upright: body z = world z. Mass 1 kg.",
+    "cup": "axis along body +z; inner bottom centre (0, 0, -0.01), rim (top) centre (0, 0, 0.115); "
+           "inner radius 0.045, walls 0.004 thick. Upright: body z = world z. Mass 1 kg.",
+    "wiper": "reference URDF frame: handle box centred 0.01 below the base frame, link 0 'tool' box "
+             "0.035 below the base, link 1 'cloth' box a further 0.004 below; the cloth (link 1, "
+             "the wiping surface) faces body -z. 0.1 kg per link.",
+}
+
+#: quaternion q with our_body_orientation = reference_mesh_orientation ∘ q (R_x(-pi/2) for spoon and cup)
+UPSTREAM_TO_BODY: dict[str, tuple[float, float, float, float]] = {
+    "spoon": tuple(p.getQuaternionFromEuler((-np.pi / 2, 0.0, 0.0))),
+    "cup": tuple(p.getQuaternionFromEuler((-np.pi / 2, 0.0, 0.0))),
+    "wiper": (0.0, 0.0, 0.0, 1.0),
+}
+
+CUP_BOTTOM = (0.0, 0.0, -0.01)
+CUP_TOP = (0.0, 0.0, 0.115)
+CUP_INNER_RADIUS = 0.045
+SPOON_BOWL_HALF = (0.016, 0.025)  # half width (x) and half length (y) of the spoon's plate
+WIPER_CLOTH_LINK = 1
+
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
+MAX_PARTS = 16  # PyBullet's compound-shape arrays crash (segfault) beyond 16 children
+
+
+def _boxes_body(client: int, mass: float, boxes: Sequence[tuple], color: Sequence[float],
+                pos: Sequence[float], orn: Sequence[float], cylinders: Sequence[tuple] = ()) -> int:
+    """A rigid tool of ``boxes`` (half extents, pos, orn) and ``cylinders`` (radius, length, pos).
+
+    The first part is the base, every further part a link on a fixed joint: one primitive per
+    link.  (A compound shape on a moving body makes PyBullet's contacts depend on earlier
+    episodes, which would break seeded determinism.)  The base's inertial frame is the body origin.
+    """
+    parts = [(p.GEOM_BOX, dict(halfExtents=b[0]), b[1], b[2]) for b in boxes]
+    parts += [(p.GEOM_CYLINDER, dict(radius=c[0], height=c[1]), c[2], _IDENTITY) for c in cylinders]
+    if len(parts) > MAX_PARTS:
+        raise ValueError(f"a tool can have at most {MAX_PARTS} primitive parts, got {len(parts)}")
+    shapes = []
+    for index, (kind, size, offset, rotation) in enumerate(parts):
+        # the base's shape sits at its pose inside the base frame; links are placed at theirs
+        frame = dict(collisionFramePosition=offset, collisionFrameOrientation=rotation) if index == 0 else {}
+        col = p.createCollisionShape(kind, **size, **frame, physicsClientId=client)
+        visual_size = {("length" if k == "height" else k): v for k, v in size.items()}  # the visual API's name
+        visual_frame = dict(visualFramePosition=offset, visualFrameOrientation=rotation) if index == 0 else {}
+        vis = p.createVisualShape(kind, **visual_size, **visual_frame, rgbaColor=color, physicsClientId=client)
+        shapes.append((col, vis))
+    part_mass = mass / len(parts)
+    base_col, base_vis = shapes[0]
+    links = parts[1:]
+    return p.createMultiBody(
+        part_mass, base_col, base_vis, pos, orn,
+        linkMasses=[part_mass] * len(links),
+        linkCollisionShapeIndices=[col for col, _ in shapes[1:]],
+        linkVisualShapeIndices=[vis for _, vis in shapes[1:]],
+        linkPositions=[part[2] for part in links], linkOrientations=[part[3] for part in links],
+        linkInertialFramePositions=[(0, 0, 0)] * len(links),
+        linkInertialFrameOrientations=[_IDENTITY] * len(links),
+        linkParentIndices=[0] * len(links), linkJointTypes=[p.JOINT_FIXED] * len(links),
+        linkJointAxis=[(0, 0, 1)] * len(links), physicsClientId=client,
+    )
+
+
+def spoon(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float] = _IDENTITY) -> int:
+    """Spoon: a flat 0.032 × 0.05 bowl with rims up to z 0.012 and a 0.12 m handle (mass 1 kg)."""
+    hx, hy = SPOON_BOWL_HALF
+    # Plate top at z +0.0015. Parts are thick (1 cm plate, 4 mm rims) so that a particle pushed
+    # by the others cannot tunnel through them in one 0.02 s step.
+    top, t, w, rim_top = 0.0015, 0.005, 0.002, 0.012  # plate top, plate half thickness, rim half width
+    rim_h, rim_z = (rim_top - top) / 2 + t, (rim_top + top) / 2 - t
+    boxes = [
+        ((hx, hy, t), (0.0, 0.0, top - t), _IDENTITY),                      # plate
+        ((w, hy + 2 * w, rim_h), (hx + w, 0.0, rim_z), _IDENTITY),          # side rims
+        ((w, hy + 2 * w, rim_h), (-hx - w, 0.0, rim_z), _IDENTITY),
+        ((hx, w, rim_h), (0.0, hy + w, rim_z), _IDENTITY),                  # tip rim
+        ((hx, w, rim_h), (0.0, -hy - w, rim_z), _IDENTITY),                 # back rim
+        ((0.006, 0.06, 0.002), (0.0, -hy - 2 * w - 0.06, rim_top), _IDENTITY),  # handle
+    ]
+    return _boxes_body(client, 1.0, boxes, (0.75, 0.75, 0.8, 1.0), pos, orn)
+
+
+def cup(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float] = _IDENTITY,
+        n_walls: int = 14) -> int:
+    """Cup: a bottom disc and a ring of ``n_walls`` (at most 15) thin boxes, inner radius 0.045, 1 kg."""
+    thick = 0.004
+    bottom_z, top_z = CUP_BOTTOM[2], CUP_TOP[2]
+    z0 = bottom_z - thick  # underside of the bottom disc
+    half_h = (top_z - z0) / 2
+    apothem = CUP_INNER_RADIUS + thick / 2
+    half_side = (CUP_INNER_RADIUS + thick) * np.tan(np.pi / n_walls)  # outer edges meet: no gaps
+    boxes = []
+    for k in range(n_walls):
+        a = 2 * np.pi * k / n_walls
+        boxes.append(((thick / 2, half_side, half_h), (apothem * np.cos(a), apothem * np.sin(a), z0 + half_h),
+                      tuple(p.getQuaternionFromEuler((0.0, 0.0, a)))))
+    bottom = [(CUP_INNER_RADIUS + thick, thick, (0.0, 0.0, bottom_z - thick / 2))]
+    return _boxes_body(client, 1.0, boxes, (0.6, 0.8, 1.0, 0.75), pos, orn, cylinders=bottom)
+
+
+def wiper(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float] = _IDENTITY) -> int:
+    """Bed-bathing wiper: handle (base), tool (link 0) and cloth (link 1) boxes, fixed joints."""
+    def box(half: Sequence[float], offset: Sequence[float] = (0.0, 0.0, 0.0)) -> tuple[int, int]:
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, collisionFramePosition=offset,
+                                     physicsClientId=client)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, visualFramePosition=offset,
+                                  rgbaColor=(1.0, 1.0, 1.0, 1.0), physicsClientId=client)
+        return col, vis
+    handle = box((0.02, 0.02, 0.03), (0.0, 0.0, -0.01))
+    tool = box((0.05, 0.025, 0.005))
+    cloth = box((0.045, 0.02, 0.0025))
+    return p.createMultiBody(
+        0.1, handle[0], handle[1], pos, orn,
+        linkMasses=[0.1, 0.1], linkCollisionShapeIndices=[tool[0], cloth[0]],
+        linkVisualShapeIndices=[tool[1], cloth[1]], linkPositions=[(0.0, 0.0, -0.035), (0.0, 0.0, -0.004)],
+        linkOrientations=[_IDENTITY] * 2, linkInertialFramePositions=[(0.0, 0.0, 0.0)] * 2,
+        linkInertialFrameOrientations=[_IDENTITY] * 2, linkParentIndices=[0, 1],
+        linkJointTypes=[p.JOINT_FIXED] * 2, linkJointAxis=[(0.0, 0.0, 1.0)] * 2, physicsClientId=client)

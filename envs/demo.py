@@ -17,13 +17,13 @@ from humanaware_envs.scripted import run_episode
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="humanaware/FeedingSawyer-v0",
-                        help="a Feeding or Drinking id (the scripted robot delivers to the mouth)")
+                        help="a Feeding id (the scripted robot brings the spoon to the mouth)")
     parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--preference", default="setting1")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    if "Feeding" not in args.env and "Drinking" not in args.env:
-        parser.error(f"the scripted robot serves Feeding and Drinking ids, got {args.env!r}")
+    if not args.env.startswith("humanaware/Feeding"):
+        parser.error(f"the scripted robot serves the Feeding ids, got {args.env!r}")
 
     env = gym.make(args.env, preference=args.preference, impairment="none")
     rows = []

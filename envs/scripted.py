@@ -17,9 +17,9 @@ SPEED_PER_ACTION = 5 * ACTION_SCALE  # gain * this ≈ radians moved per step at
 
 
 class ScriptedFeeder:
-    """Feeding / Drinking policy: ``action = feeder(env)`` for the robot, zero for the person.
+    """Feeding policy: ``action = feeder()`` for the robot, zero for the person.
 
-    :param env: the (unwrapped) mouth-delivery env.
+    :param env: the (unwrapped) Feeding env.
     :param front: unit vector from the mouth towards the approach waypoint (the person faces -y).
     """
 

@@ -54,12 +54,13 @@ class PhysicsWorld:
             physicsClientId=self.client,
         )
 
-    def set_gravity(self, group: str, links: list[tuple[int, int, float]], g_z: float = GRAVITY) -> None:
-        """Make ``(body, link, mass)`` rows of one named group feel gravity ``g_z``.
+    def set_gravity(self, group: str, links: list[tuple[int, int, float]], g_z: float = GRAVITY,
+                    direction: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> None:
+        """Make ``(body, link, mass)`` rows of one named group feel gravity ``g_z`` (along ``direction``).
 
         Setting a group replaces its previous rows; an empty list removes it.
         """
-        self._gravity[group] = [(body, link, (0.0, 0.0, mass * g_z)) for body, link, mass in links]
+        self._gravity[group] = [(body, link, tuple(mass * g_z * np.asarray(direction))) for body, link, mass in links]
 
     def step_once(self) -> None:
         """One ``stepSimulation`` with every gravity group applied at the links' centres of mass."""

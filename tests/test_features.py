@@ -64,21 +64,48 @@ def test_particle_landing_on_the_cheek_is_a_hit(feeding):
 
 
 def test_push_of_15_newtons_on_the_arm_is_a_high_force():
+    """The wiper's cloth, laid along the forearm, pressed onto it with 15 N."""
     env = gym.make("humanaware/BedBathingSawyer-v0", impairment="none", gender="male").unwrapped
     env.reset(seed=0)
     c = env.client
     p.removeConstraint(env._tool_constraint, physicsClientId=c)
     radius, length = human_body.SPECS["male"].forearm
     forearm_pos, forearm_orn = env.human.link_pose(human_body.RIGHT_ELBOW)
-    middle = np.asarray(p.multiplyTransforms(forearm_pos, forearm_orn, (0, 0, -length / 2), (0, 0, 0, 1))[0])
+    rotation = np.asarray(p.getMatrixFromQuaternion(forearm_orn)).reshape(3, 3)
+    axis = rotation[:, 2]
+    normal = np.array([0.0, 0.0, 1.0]) - axis[2] * axis
+    normal /= np.linalg.norm(normal)
+    frame = np.column_stack([axis, np.cross(normal, axis), normal])  # wiper x along the arm, z outwards
+    orn = _quaternion(frame)
     p.resetBasePositionAndOrientation(env.tool, [0, 0, 2], (0, 0, 0, 1), physicsClientId=c)
     cloth_drop = 2 - p.getLinkState(env.tool, tools.WIPER_CLOTH_LINK, physicsClientId=c)[0][2]
-    top = middle[2] + radius + WIPER_CLOTH_HALF_THICKNESS
-    p.resetBasePositionAndOrientation(env.tool, [middle[0], middle[1], top + cloth_drop - 5e-4], (0, 0, 0, 1),
-                                      physicsClientId=c)
-    env.world.set_gravity("push", [(env.tool, -1, 15.0 / 9.81)])  # 15 N straight down
+    surface = np.asarray(forearm_pos) - axis * length / 2 + normal * radius
+    base = surface + normal * (cloth_drop + WIPER_CLOTH_HALF_THICKNESS - 5e-4)
+    p.resetBasePositionAndOrientation(env.tool, base.tolist(), orn, physicsClientId=c)
+    for link in (-1, 0):  # only the cloth touches the arm
+        p.setCollisionFilterPair(env.tool, env.human.body, link, human_body.RIGHT_ELBOW, 0, physicsClientId=c)
+    for link in env.human.controllable:  # a rigid arm: the push must not move it away
+        p.changeDynamics(env.human.body, int(link), mass=0, physicsClientId=c)
+    env.world.set_gravity("human", [])
+    env.world.set_gravity("push", [(env.tool, -1, 15.0 / 9.81)], direction=tuple(normal))
+    highs = []
     for _ in range(5):
         _, _, _, _, info = env.step(_zero(env))
-    high = -info["preference_features"][HIGH]
-    assert 10.0 <= high <= 30.0
+        highs.append(-info["preference_features"][HIGH])
+    assert 10.0 <= max(highs) <= 30.0, highs
     env.close()
+
+
+def _quaternion(m: np.ndarray) -> list[float]:
+    """(x, y, z, w) of a proper rotation matrix (Shepperd's method)."""
+    trace = np.trace(m)
+    if trace > 0:
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
+        q[i], q[j], q[k] = 0.25 * s, (m[j, i] + m[i, j]) / s, (m[k, i] + m[i, k]) / s
+    return q

@@ -49,9 +49,10 @@ class Particles:
         c = world.client
         shape = p.createCollisionShape(p.GEOM_SPHERE, radius=PARTICLE_RADIUS, physicsClientId=c)
         parked = self._park_positions(np.arange(self.count))
-        ids = p.createMultiBody(  # plain rigid bodies: cheaper to solve than one-link multibodies
-            PARTICLE_MASS, shape, -1, basePosition=[0, 0, 0], batchPositions=parked.tolist(),
-            useMaximalCoordinates=True, physicsClientId=c,
+        # (rigid "maximal coordinate" bodies would solve faster, but their contacts with the
+        # multibody tool depend on earlier episodes, which breaks seeded determinism)
+        ids = p.createMultiBody(
+            PARTICLE_MASS, shape, -1, basePosition=[0, 0, 0], batchPositions=parked.tolist(), physicsClientId=c,
         )
         self.ids = np.atleast_1d(np.asarray(ids, dtype=int))
         self.live = np.zeros(self.count, dtype=bool)

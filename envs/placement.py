@@ -162,23 +162,25 @@ def _wheelchair_mount(env: "AssistiveEnv", rng: np.random.Generator, goal: tuple
     return Placement(pos, orn, q_best)
 
 
-def build_pool(per_gender: int, seed: int = 0) -> dict[str, np.ndarray]:
+def build_pool(per_gender: int, seed: int = 0, robots: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
     """Run the live search for ``per_gender`` episodes of every task × robot × gender."""
-    from humanaware_envs.registration import ROBOTS, TASKS
+    import gymnasium as gym
+
+    from humanaware_envs.registration import ROBOTS, TASK_ENTRY_POINTS, env_id
 
     pool: dict[str, np.ndarray] = {}
-    for task_name, env_cls in TASKS.items():
-        for robot in ROBOTS:
+    for task in TASK_ENTRY_POINTS:
+        for robot in robots or ROBOTS:
             for gender in ("male", "female"):
-                env = env_cls(robot=robot, gender=gender, placement="search")
+                env = gym.make(env_id(task, robot), gender=gender, placement="search").unwrapped
                 rows = []
                 for i in range(per_gender):
                     env.reset(seed=seed + i)
                     base_pos, base_orn = p.getBasePositionAndOrientation(env.robot.body, physicsClientId=env.client)
                     rows.append(Placement(np.asarray(base_pos), np.asarray(base_orn), env.robot.arm_angles()).as_row())
                 env.close()
-                pool[pool_key(task_name, robot, gender)] = np.asarray(rows, dtype=np.float64)
-                print(f"{pool_key(task_name, robot, gender)}: {per_gender} placements", flush=True)
+                pool[pool_key(task, robot, gender)] = np.asarray(rows, dtype=np.float64)
+                print(f"{pool_key(task, robot, gender)}: {per_gender} placements", flush=True)
     return pool
 
 

@@ -3,4 +3,50 @@ from pathlib import Path
 
 import humanaware_envs  # noqa: F401  (registers the env ids)
 
+from sb3_humanaware.callbacks import HUMAN_PPO_KWARGS, HUMAN_ROLLOUT_STEPS, HumanCoTraining
+from sb3_humanaware.human import (
+    HUMAN_CHOICES,
+    HUMAN_POLICY_KWARGS,
+    CoTrainedHuman,
+    FrozenHuman,
+    HumanPolicy,
+    HumanTransition,
+    ScriptedHuman,
+    StillHuman,
+    make_human,
+)
+from sb3_humanaware.layout import TASK_JOINTS, ObservationLayout, TaskJoints, task_joints
+from sb3_humanaware.wrappers import (
+    EPISODE_METRIC_KEYS,
+    REWARD_MODES,
+    HumanInTheLoop,
+    check_preference_estimate,
+    episode_metric_keys,
+)
+
 __version__ = (Path(__file__).with_name("version.txt")).read_text().strip()
+
+__all__ = [
+    "EPISODE_METRIC_KEYS",
+    "HUMAN_CHOICES",
+    "HUMAN_POLICY_KWARGS",
+    "HUMAN_PPO_KWARGS",
+    "HUMAN_ROLLOUT_STEPS",
+    "REWARD_MODES",
+    "TASK_JOINTS",
+    "CoTrainedHuman",
+    "FrozenHuman",
+    "HumanCoTraining",
+    "HumanInTheLoop",
+    "HumanPolicy",
+    "HumanTransition",
+    "ObservationLayout",
+    "ScriptedHuman",
+    "StillHuman",
+    "TaskJoints",
+    "__version__",
+    "check_preference_estimate",
+    "episode_metric_keys",
+    "make_human",
+    "task_joints",
+]

@@ -41,6 +41,6 @@ def test_plain_ids_resolve_in_subprocess_workers():
     dummy.step_async(action)
     (o1, r1, _, _), (o2, r2, _, _) = sub.step_wait(), dummy.step_wait()
     np.testing.assert_array_equal(o1["robot"], o2["robot"])
-    np.testing.assert_array_equal(r1, r2)
+    np.testing.assert_allclose(r1, r2, rtol=1e-6)  # DummyVecEnv stores rewards as float32
     sub.close()
     dummy.close()

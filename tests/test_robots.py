@@ -8,8 +8,11 @@ import pybullet as p
 import pytest
 
 from humanaware_envs.bodies.robot import Robot
-from humanaware_envs.bodies.robot_specs import ROBOTS, UNBOUNDED, robot_spec
-from humanaware_envs.bodies.urdf import Link, box, capsule, link_inertial, rpy_matrix, segment, write_urdf
+from humanaware_envs.bodies.robot_specs import BAXTER_ARM, ROBOTS, UNBOUNDED, robot_spec
+from humanaware_envs.bodies.urdf import (
+    Joint, Link, box, capsule, cylinder, link_inertial, rpy_matrix, segment, split_moving_compounds, sphere,
+    write_urdf,
+)
 
 TIME_STEP = 0.02
 GAIN, FORCE = 0.025, 1.0  # Feeding's arm motor settings
@@ -110,7 +113,73 @@ def test_write_urdf_is_cached_by_content():
     assert not list(path.parent.glob(".test_cache-*.tmp"))
 
 
+def test_split_keeps_mass_and_inertia_and_static_compounds():
+    shapes = (cylinder(0.06, 0.107, (0, 0, -0.0535)), box(0.1, 0.05, 0.2, (0.02, 0, 0.14), (0.3, 0.2, 0.1)),
+              sphere(0.04, (0, 0.05, 0.3)))
+    root = Link("root", 0.0, shapes)
+    links = [root, Link("arm", 4.0, shapes), Link("hand", 1.0, shapes)]
+    joints = [Joint("j", "revolute", "root", "arm", (0, 0, 0.1), lower=-1, upper=1),
+              Joint("f", "fixed", "arm", "hand", (0, 0, 0.4), (0.1, 0, 0))]
+    new_links, new_joints = split_moving_compounds(links, joints)
+    by_name = {link.name: link for link in new_links}
+    assert by_name["root"] == root  # static: stays compound
+    for name in ("arm", "hand"):  # moving (a fixed joint below a revolute one moves too)
+        group = [by_name[name]] + [by_name[f"{name}_part{k}"] for k in (1, 2)]
+        assert all(len(link.shapes) == 1 for link in group)
+        mass, com, tensor = link_inertial(links[1] if name == "arm" else links[2])
+        frames = [(np.eye(3), np.zeros(3))] + [
+            (rpy_matrix(j.rpy), np.array(j.xyz)) for j in new_joints if j.parent == name and "_part" in j.child]
+        parts = [link_inertial(link) for link in group]
+        assert sum(m for m, _, _ in parts) == pytest.approx(mass)
+        centres = [r @ c + t for (_, c, _), (r, t) in zip(parts, frames)]
+        assert sum(m * c for (m, _, _), c in zip(parts, centres)) / mass == pytest.approx(com)
+        total = sum(r @ i @ r.T + m * ((c - com) @ (c - com) * np.eye(3) - np.outer(c - com, c - com))
+                    for (m, _, i), (r, _), c in zip(parts, frames, centres))
+        assert np.allclose(total, tensor, atol=1e-12)
+
+
 # -------------------------------------------------------------------------------- robots
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_moving_links_have_one_collision_primitive(name):
+    """Compound shapes on moving links make PyBullet's contacts depend on earlier episodes."""
+    c = _connect()
+    try:
+        robot = Robot(c, name, "feeding")
+        count = p.getNumJoints(robot.body, physicsClientId=c)
+        infos = [p.getJointInfo(robot.body, j, physicsClientId=c) for j in range(count)]
+        moving: set[int] = set()
+        for info in infos:  # parents come before their children
+            if info[2] != p.JOINT_FIXED or info[16] in moving:
+                moving.add(info[0])
+        assert len(moving) > 7
+        counts = {j: len(p.getCollisionShapeData(robot.body, j, physicsClientId=c)) for j in moving}
+        assert max(counts.values()) <= 1, {infos[j][12].decode(): n for j, n in counts.items() if n > 1}
+    finally:
+        p.disconnect(c)
+
+
+@pytest.mark.parametrize("name", ["sawyer", "baxter", "panda"])
+def test_pedestal_stands_on_the_floor_at_the_search_height(make_robot, name):
+    robot = make_robot(name)
+    for task, offset in robot.spec.arms["right"].toc_base_offset.items():
+        robot.set_base_pose((0, 0, offset[2]), (0, 0, 0, 1))
+        p.performCollisionDetection(physicsClientId=robot.client)  # updates the static base's AABB
+        bottom = min(p.getAABB(robot.body, link, physicsClientId=robot.client)[0][2]
+                     for link in range(-1, p.getNumJoints(robot.body, physicsClientId=robot.client)))
+        assert bottom == pytest.approx(0.0, abs=0.015), task  # convex-hull cylinders have a margin
+
+
+def test_baxter_upper_elbow_parts_cover_the_table_shapes(make_robot):
+    robot = make_robot("baxter")
+    row = next(r for r in BAXTER_ARM if r.child == "right_upper_elbow")
+    link, part = robot.link("right_upper_elbow"), robot.link("right_upper_elbow_part1")
+    pos, orn = robot.link_pose(link)
+    expected = np.asarray(pos) + np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3) @ row.shapes[1].xyz
+    assert robot.link_pose(part)[0] == pytest.approx(expected)
+    masses = [p.getDynamicsInfo(robot.body, j, physicsClientId=robot.client)[0] for j in (link, part)]
+    assert sum(masses) == pytest.approx(row.mass)
+
+
 @pytest.mark.parametrize("name", list(ROBOTS))
 @pytest.mark.parametrize("side", ["right", "left"])
 def test_loads_with_seven_arm_joints(make_robot, name, side):

@@ -3,6 +3,18 @@
 Facts come from ``reference/assistive-envs.md`` section 2. World and body axes: the person faces
 body −y, their right side is body −x, up is body +z. The chest is the (static) base.
 
+One primitive per link. In stock PyBullet (3.2.7) a moving link with a compound collision shape
+(several primitives) makes contacts depend on the simulation's history, so a re-run episode after
+a reset drifts (1e-9 … 1e-2). The head has three primitives (cranium capsule, two face spheres):
+the cranium stays on the head link (23) and each face sphere is its own link on a fixed joint to
+the head (``FACE_LINKS`` = 42, 43, after the 42 joints, so joint indices 0–41 are unchanged).
+The face links are massless (rather than a share of the head mass): the head link keeps the whole
+head mass at the same centre of mass and, when controllable, the inertia the three-primitive head
+had (Bullet's box inertia of the compound's bounding box, set explicitly), so the head's dynamics
+are exactly those of the former compound link. A massless leaf on a fixed joint adds no degree of
+freedom and nothing to the articulated inertia; contacts on it act on the head. For collision
+filtering a face link counts as dynamic exactly when the head is.
+
 Rigidity of the joints that are not controllable. As in the reference, their links get mass 0.
 In stock PyBullet (3.2.7, Featherstone) a revolute joint whose whole subtree has zero mass gets a
 zero articulated inertia, so the solver gives it no acceleration: it is exactly rigid, whatever
@@ -24,7 +36,8 @@ import numpy as np
 import pybullet as p
 
 __all__ = [
-    "NUM_JOINTS", "JOINT_NAMES", "JOINT_AXES", "FIXED_JOINT", "LIMIT_SCALED",
+    "NUM_JOINTS", "NUM_LINKS", "FACE_LINKS", "HEAD_LINKS", "JOINT_NAMES", "JOINT_AXES", "FIXED_JOINT",
+    "LIMIT_SCALED",
     "RIGHT_ARM_JOINTS", "LEFT_ARM_JOINTS", "HEAD_JOINTS", "RIGHT_LEG_JOINTS", "LEFT_LEG_JOINTS",
     "BASE", "RIGHT_PECS", "RIGHT_SHOULDER", "RIGHT_ELBOW", "RIGHT_WRIST", "LEFT_PECS", "LEFT_SHOULDER",
     "LEFT_ELBOW", "LEFT_WRIST", "NECK", "HEAD", "WAIST", "HIPS", "RIGHT_THIGH", "RIGHT_SHIN",
@@ -38,7 +51,12 @@ __all__ = [
 # Structure (section 2.1): PyBullet joint index == link index == position in these tables.
 # --------------------------------------------------------------------------------------------
 
+#: joints of the person (0..41): the revolute joints and the fixed waist joint of the reference
 NUM_JOINTS = 42
+#: face spheres, each a massless link on a fixed joint to the head (one primitive per link)
+FACE_LINKS = (42, 43)
+#: links of the multibody (``p.getNumJoints``): the 42 joints' links and the face links
+NUM_LINKS = NUM_JOINTS + len(FACE_LINKS)
 FIXED_JOINT = 24  # the waist joint; every other joint is single-axis revolute
 
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
@@ -70,6 +88,8 @@ LEFT_PECS, LEFT_SHOULDER, LEFT_ELBOW, LEFT_WRIST = 12, 15, 17, 19
 NECK, HEAD, WAIST, HIPS = 20, 23, 24, 27
 RIGHT_THIGH, RIGHT_SHIN, RIGHT_FOOT = 30, 31, 34
 LEFT_THIGH, LEFT_SHIN, LEFT_FOOT = 37, 38, 41
+#: every link of the rigid head: cranium (the head link) and face spheres
+HEAD_LINKS = (HEAD,) + FACE_LINKS
 
 _PARENTS: tuple[int, ...] = (
     (-1, 0, 1, 2, 3, 4, 5, 6, 7, 8)            # right arm, from the chest
@@ -207,7 +227,9 @@ _IDENTITY = (0.0, 0.0, 0.0, 1.0)
 # --------------------------------------------------------------------------------------------
 
 _B, _RP, _RA, _LP, _LA, _H, _W, _RL, _LL = range(9)
-_CLASS_OF_JOINT = [_RP] * 3 + [_RA] * 7 + [_LP] * 3 + [_LA] * 7 + [_H] * 4 + [_W] * 4 + [_RL] * 7 + [_LL] * 7
+#: body-part class of every link 0..NUM_LINKS-1 (the face links belong to the head)
+_CLASS_OF_JOINT = ([_RP] * 3 + [_RA] * 7 + [_LP] * 3 + [_LA] * 7 + [_H] * 4 + [_W] * 4 + [_RL] * 7 + [_LL] * 7
+                   + [_H] * len(FACE_LINKS))
 _SELF_PAIRS = {
     _RA: {_B, _LP, _LA, _H, _W, _RL, _LL},  # right arm 3-9 vs base and 10-41
     _LA: {_B, _RP, _RA, _H, _W, _RL, _LL},  # left arm 13-19 vs base..9 and 20-41
@@ -245,14 +267,22 @@ def _group_mask(cls: int, static: bool) -> tuple[int, int]:
 _Shape = tuple  # ("capsule", r, L, pos, orn) | ("sphere", r, pos)
 
 
+def _head_shapes(spec: HumanSpec) -> list[_Shape]:
+    """The head's primitives in the head link frame: cranium, then the face spheres."""
+    return ([("capsule", spec.cranium[0], spec.cranium[1], spec.cranium[2], _ALONG_Y)]
+            + [("sphere", r, c) for r, c in spec.face])
+
+
 def _link_shapes(spec: HumanSpec) -> dict[int, list[_Shape]]:
-    """Primitive shapes per link (base = -1), in link frames."""
+    """Primitive shapes per link (base = -1), in link frames: exactly one per link."""
     s = spec
+    head = _head_shapes(s)
     shapes: dict[int, list[_Shape]] = {
         BASE: [("capsule", *s.chest, (0, 0, 0), _ALONG_X)],
         NECK: [("capsule", s.neck[0], s.neck[1], (0, 0, s.neck[2]), _IDENTITY)],
-        HEAD: [("capsule", s.cranium[0], s.cranium[1], s.cranium[2], _ALONG_Y)]
-        + [("sphere", r, c) for r, c in s.face],
+        HEAD: head[:1],
+        # each face link's frame is its sphere's centre (``_joint_positions``)
+        **{link: [("sphere", sh[1], (0, 0, 0))] for link, sh in zip(FACE_LINKS, head[1:])},
         WAIST: [("capsule", *s.waist, (0, 0, 0), _ALONG_X)],
         HIPS: [("capsule", s.hips[0], s.hips[1], (0, 0, s.hips[2]), _ALONG_X)],
     }
@@ -269,9 +299,9 @@ def _link_shapes(spec: HumanSpec) -> dict[int, list[_Shape]]:
 
 
 def _joint_positions(spec: HumanSpec) -> list[tuple[float, float, float]]:
-    """Joint (link frame) position of every link relative to its parent."""
+    """Joint (link frame) position of every link (0..NUM_LINKS-1) relative to its parent."""
     s = spec
-    pos = [(0.0, 0.0, 0.0)] * NUM_JOINTS
+    pos = [(0.0, 0.0, 0.0)] * NUM_LINKS
     for side, sign in ((0, -1.0), (10, 1.0)):
         pos[side + 0] = (0.0, 0.0, s.pecs_z)
         pos[side + 3] = (sign * s.shoulder_x, 0.0, 0.0)
@@ -285,7 +315,29 @@ def _joint_positions(spec: HumanSpec) -> list[tuple[float, float, float]]:
         pos[hip] = (sign * s.hip_x, 0.0, -s.hip_z)
         pos[hip + 3] = (0.0, 0.0, -s.knee_z)
         pos[hip + 4] = (0.0, 0.0, -s.ankle_z)
+    for link, (_, centre) in zip(FACE_LINKS, s.face):
+        pos[link] = tuple(float(v) for v in centre)
     return pos
+
+
+def _shape_aabb(shape: _Shape) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounding box of one primitive in its link frame."""
+    if shape[0] == "sphere":
+        _, r, pos = shape
+        half = np.full(3, r)
+    else:
+        _, r, length, pos, orn = shape
+        axis = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 2]  # capsules run along their z
+        half = np.abs(axis) * length / 2 + r
+    return np.asarray(pos, float) - half, np.asarray(pos, float) + half
+
+
+def _compound_inertia(mass: float, shapes: list[_Shape]) -> tuple[float, float, float]:
+    """Bullet's inertia of a compound shape: a solid box filling the bounding box of its children."""
+    boxes = [_shape_aabb(sh) for sh in shapes]
+    lo, hi = np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+    lx, ly, lz = (hi - lo) ** 2
+    return tuple(float(v) for v in mass / 12.0 * np.array([ly + lz, lx + lz, lx + ly]))
 
 
 def _make_shape(client: int, shapes: list[_Shape], color: Sequence[float]) -> tuple[int, int]:
@@ -338,6 +390,24 @@ def _is_ancestor(a: int, b: int) -> bool:
     return False
 
 
+def _link_filters(ctrl_set: set[int], fixed_base: bool) -> dict[int, tuple[int, int]]:
+    """Collision group and mask of every link with a shape (the same for both genders)."""
+    def static(j: int) -> bool:
+        rigid_with = HEAD if j in FACE_LINKS else j  # a face link is static iff the head is
+        return not (rigid_with in ctrl_set and MASS_FRACTIONS.get(rigid_with, 0.0) > 0.0)
+
+    filters = {BASE: _group_mask(_B, static=fixed_base)}
+    for j in _link_shapes(SPECS["male"]):
+        if j != BASE:
+            filters[j] = _group_mask(_CLASS_OF_JOINT[j], static=static(j))
+    return filters
+
+
+def _apply_filters(client: int, body: int, filters: Mapping[int, tuple[int, int]]) -> None:
+    for link, (group, mask) in filters.items():
+        p.setCollisionFilterGroupMask(body, link, group, mask, physicsClientId=client)
+
+
 def build_human(client: int, gender: str, controllable: Sequence[int],
                 base_pos: Sequence[float] | None = None,
                 base_orn: Sequence[float] = _IDENTITY, fixed_base: bool = True) -> int:
@@ -356,29 +426,33 @@ def build_human(client: int, gender: str, controllable: Sequence[int],
     if base_pos is None:
         base_pos = (0.0, 0.0, spec.spawn_z)
     shapes = {link: _make_shape(client, sh, _SKIN) for link, sh in _link_shapes(spec).items()}
-    masses = [spec.mass * MASS_FRACTIONS.get(j, 0.0) if j in ctrl_set else 0.0 for j in range(NUM_JOINTS)]
-    col = [shapes[j][0] if j in shapes else -1 for j in range(NUM_JOINTS)]
-    vis = [shapes[j][1] if j in shapes else -1 for j in range(NUM_JOINTS)]
+    masses = [spec.mass * MASS_FRACTIONS.get(j, 0.0) if j in ctrl_set else 0.0 for j in range(NUM_LINKS)]
+    col = [shapes[j][0] if j in shapes else -1 for j in range(NUM_LINKS)]
+    vis = [shapes[j][1] if j in shapes else -1 for j in range(NUM_LINKS)]
+    parents = list(_PARENTS) + [HEAD] * len(FACE_LINKS)
     body = p.createMultiBody(
         baseMass=0.0 if fixed_base else spec.mass * MASS_FRACTIONS[BASE],
         baseCollisionShapeIndex=shapes[BASE][0], baseVisualShapeIndex=shapes[BASE][1],
         basePosition=base_pos, baseOrientation=base_orn,
         linkMasses=masses, linkCollisionShapeIndices=col, linkVisualShapeIndices=vis,
-        linkPositions=_joint_positions(spec), linkOrientations=[_IDENTITY] * NUM_JOINTS,
-        linkInertialFramePositions=[(0.0, 0.0, 0.0)] * NUM_JOINTS,
-        linkInertialFrameOrientations=[_IDENTITY] * NUM_JOINTS,
-        linkParentIndices=[parent + 1 for parent in _PARENTS],
-        linkJointTypes=[p.JOINT_FIXED if j == FIXED_JOINT else p.JOINT_REVOLUTE for j in range(NUM_JOINTS)],
-        linkJointAxis=list(JOINT_AXES), flags=p.URDF_USE_SELF_COLLISION, physicsClientId=client)
-    group, mask = _group_mask(_B, static=fixed_base)
-    p.setCollisionFilterGroupMask(body, BASE, group, mask, physicsClientId=client)
-    for j in shapes:
-        if j != BASE:
-            group, mask = _group_mask(_CLASS_OF_JOINT[j], static=masses[j] == 0.0)
-            p.setCollisionFilterGroupMask(body, j, group, mask, physicsClientId=client)
+        linkPositions=_joint_positions(spec), linkOrientations=[_IDENTITY] * NUM_LINKS,
+        linkInertialFramePositions=[(0.0, 0.0, 0.0)] * NUM_LINKS,
+        linkInertialFrameOrientations=[_IDENTITY] * NUM_LINKS,
+        linkParentIndices=[parent + 1 for parent in parents],
+        linkJointTypes=[p.JOINT_REVOLUTE if j < NUM_JOINTS and j != FIXED_JOINT else p.JOINT_FIXED
+                        for j in range(NUM_LINKS)],
+        linkJointAxis=list(JOINT_AXES) + [_Z] * len(FACE_LINKS),
+        # PyBullet numbers links depth-first unless told to keep this order: the face links (children
+        # of the head) would take indices 24 and 25 and shift the waist and legs
+        flags=p.URDF_USE_SELF_COLLISION | p.URDF_MAINTAIN_LINK_ORDER,
+        physicsClientId=client)
+    if masses[HEAD] > 0.0:  # the inertia of the whole (formerly compound) head, not of the cranium alone
+        p.changeDynamics(body, HEAD, localInertiaDiagonal=_compound_inertia(masses[HEAD], _head_shapes(spec)),
+                         physicsClientId=client)
+    _apply_filters(client, body, _link_filters(ctrl_set, fixed_base))
     # Disable every default velocity motor: they are the drive only for controllable joints (the
     # env's POSITION_CONTROL replaces them), and on zero-mass joints they cost ~15 us each per step.
-    revolute = [j for j in range(NUM_JOINTS) if j != FIXED_JOINT]
+    revolute = [j for j in range(NUM_JOINTS) if j != FIXED_JOINT]  # the face links' joints are fixed
     p.setJointMotorControlArray(body, revolute, p.VELOCITY_CONTROL, forces=[0.0] * len(revolute),
                                 physicsClientId=client)
     return body
@@ -408,6 +482,7 @@ class Human:
         self.gender = gender
         self.controllable = _check_controllable(controllable)
         self.body = build_human(client, gender, self.controllable, base_pos, base_orn)
+        self._filters = _link_filters(set(self.controllable.tolist()), fixed_base=True)
         self.spec = SPECS[gender]
         self.base_lower = np.deg2rad(BASE_LOWER_DEG)
         self.base_upper = np.deg2rad(BASE_UPPER_DEG)
@@ -486,13 +561,27 @@ class Human:
         return pos + _quat_rotate(orn, self.spec.mouth_offset)
 
     def place(self, pos: Sequence[float], orn: Sequence[float] = _IDENTITY) -> None:
-        """Move the whole (static-base) body so that the chest is at ``pos``/``orn``."""
+        """Move the whole (static-base) body so that the chest is at ``pos``/``orn``.
+
+        Also drops every contact pair the person had (see :meth:`forget_contacts`).
+        """
         p.resetBasePositionAndOrientation(self.body, pos, orn, physicsClientId=self.client)
+        self.forget_contacts()
+
+    def forget_contacts(self) -> None:
+        """Drop the person's cached contact pairs (with their points and warm-start impulses).
+
+        Self-contact pairs (e.g. chest and upper arm overlap in most poses) survive any collision
+        pass, so their cached impulses would carry one episode's history into the next (seen as
+        non-deterministic re-runs). Re-applying a link's collision filter makes PyBullet remove
+        and re-add its collider, which deletes its pairs; the filters themselves do not change.
+        """
+        _apply_filters(self.client, self.body, self._filters)
 
     def park(self) -> None:
         """Move the body far away (``PARK_POS[gender]``), out of every contact.
 
-        Contact points already reported stay until the next ``stepSimulation``.
+        Contact points already reported are dropped (:meth:`forget_contacts`).
         """
         self.place(PARK_POS[self.gender])
 

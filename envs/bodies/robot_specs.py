@@ -18,7 +18,8 @@ from typing import NamedTuple, Sequence, TypeVar
 import numpy as np
 
 from humanaware_envs.bodies.urdf import (
-    ZERO, Joint, Link, Shape, Vec3, bbox, box, cylinder, matrix_rpy, segment, sphere, urdf_xml, write_urdf,
+    ZERO, Joint, Link, Shape, Vec3, bbox, box, cylinder, matrix_rpy, segment, sphere, split_moving_compounds,
+    urdf_xml, write_urdf,
 )
 
 PI = math.pi
@@ -146,9 +147,14 @@ def _per_task(*values: T) -> dict[str, T]:
 
 def _robot(name: str, root: Link, rows: Sequence[Row], arms: dict[str, ArmSpec],
            rgba: tuple[float, float, float, float]) -> RobotSpec:
-    """Feeding and Drinking use the right arm, Bed Bathing the left (the same arm on one-armed robots)."""
-    links = (root,) + tuple(r.to_link(rgba) for r in rows)
-    return RobotSpec(name, links, tuple(r.to_joint() for r in rows), arms, _per_task("right", "right", "left"))
+    """Feeding and Drinking use the right arm, Bed Bathing the left (the same arm on one-armed robots).
+
+    Moving links with several primitives are split into one link per primitive (fixed joints;
+    see :func:`split_moving_compounds`), so the tables may give a link several shapes.
+    """
+    links, joints = split_moving_compounds((root,) + tuple(r.to_link(rgba) for r in rows),
+                                           tuple(r.to_joint() for r in rows))
+    return RobotSpec(name, links, joints, arms, _per_task("right", "right", "left"))
 
 
 def _pedestal(bottom: float, top: float, radius: float) -> Shape:
@@ -156,7 +162,7 @@ def _pedestal(bottom: float, top: float, radius: float) -> Shape:
     return cylinder(radius, top - bottom, (0.0, 0.0, (top + bottom) / 2))
 
 
-# Tasks where the end effector points like Sawyer's (also used for Baxter and Panda).
+# Tasks where the end effector points like Sawyer's (also used for Baxter, and for Panda but in Feeding).
 RETHINK_ORIENTATION = _per_task((PI / 2, 0.0, PI / 2), (0.0, -PI / 2, PI), (0.0, PI / 2, 0.0))
 NOT_MOUNTED = _per_task(False, False, False)
 SAWYER_HEIGHT = 0.975
@@ -367,6 +373,16 @@ def _pr2_finger(side: int) -> list[Row]:
     ]
 
 
+# Base offsets of the placement search (candidates: (-0.85, -0.4, 0) + offset + (U(-0.5, 0),
+# U(-0.5, 0.5), 0), yaw U(±30°)). Our PR2 (the reference's arm chain on a 0.67 m box base whose
+# corners reach 0.46 m from its centre at 30° yaw) reaches the Feeding start pose and the mouth
+# together only from base x > -0.95 m and clears the wheelchair only from x < -0.78 m: a band
+# much thinner than the region's 0.5 m depth, so at most ~12 % of the Feeding candidates are
+# valid wherever the region sits (9 % with the reference's (0.1, 0.2, 0)); the offsets below
+# centre the region on the band. Drinking keeps the reference's offset (22 %, no better one);
+# Bed Bathing moves the region towards the head end of the bed (46 % -> 59 %).
+PR2_TOC = _per_task((0.2, 0.3, 0.0), (0.2, 0.2, 0.0), (-0.15, 0.35, 0.0))
+
 PR2_GRIPPER = [
     Row("r_gripper_tool_joint", "fixed", "r_gripper_palm_link", "r_gripper_tool_frame", (0.18, 0, 0), mass=1e-4),
 ] + _pr2_finger(+1) + _pr2_finger(-1)
@@ -383,15 +399,23 @@ def _pr2() -> RobotSpec:
         PR2_ARM, PR2_GRIPPER, "r_gripper_tool_frame", "r_gripper_tool_frame", PR2_NEGATED, PR2_TUCK,
         gripper_opening=_per_task((0.03,) * 4, (0.45,) * 4, (0.2,) * 4),
         task_orientation=_per_task((PI / 2, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-        toc_base_offset=_per_task((0.1, 0.2, 0.0), (0.2, 0.2, 0.0), (-0.1, 0.0, 0.0)),
+        toc_base_offset=PR2_TOC,
         wheelchair_mounted=NOT_MOUNTED)
     return _robot("pr2", Link("base_footprint"), body + rows, arms, (0.75, 0.75, 0.75, 1.0))
 
 
 # -------------------------------------------------------------------------------- Panda
-# Panda is not in the reference simulator: it stands on a pedestal like Sawyer's, and its
-# per-task settings are Sawyer's (its hand frame has Sawyer's convention: z forwards,
-# fingers sliding along y).
+# Panda is not in the reference simulator: it stands on Sawyer's pedestal and its hand frame has
+# Sawyer's convention (z forwards, fingers sliding along y). Its arm is much shorter (0.86 m from
+# the shoulder, Sawyer's 1.26 m), so from Sawyer's base offsets no placement candidate reaches the
+# start poses (Feeding: best error ~27 cm). Its offsets put the search region next to the
+# wheelchair and the bed, where the arm reaches both the start pose and the mouth. In Feeding the
+# hand is turned half a turn about its approach axis from Sawyer's orientation (the same grasp
+# for the symmetric gripper; the tool is placed upright along the approach axis either way): its
+# IK converges more often within joint 7's limits (22 % valid candidates instead of 17 %).
+# Valid candidates: about 22 % (Feeding), 30 % (Drinking), 42 % (Bed Bathing).
+PANDA_TOC = _per_task((0.45, 0.3, SAWYER_HEIGHT), (0.45, 0.2, SAWYER_HEIGHT), (0.05, 0.55, SAWYER_HEIGHT))
+PANDA_ORIENTATION = {**RETHINK_ORIENTATION, "feeding": (-PI / 2, 0.0, -PI / 2)}
 PANDA_BIG = dict(effort=87, velocity=2.3925)
 PANDA_SMALL = dict(effort=12, velocity=2.871)
 PANDA_ARM = [
@@ -432,8 +456,8 @@ def _panda() -> RobotSpec:
     root = Link("panda_link0", 0.0, (_pedestal(0.0, 0.14, 0.1), _pedestal(-SAWYER_HEIGHT, 0.0, 0.12)))
     arm = _arm(PANDA_ARM, PANDA_HAND, "panda_grasptarget", "panda_hand",
                gripper_opening=_per_task((0.0, 0.0), (0.025, 0.025), (0.0125, 0.0125)),
-               task_orientation=RETHINK_ORIENTATION,
-               toc_base_offset=SAWYER_TOC,
+               task_orientation=PANDA_ORIENTATION,
+               toc_base_offset=PANDA_TOC,
                wheelchair_mounted=NOT_MOUNTED)
     return _robot("panda", root, PANDA_ARM + PANDA_HAND, {"right": arm, "left": arm}, (0.9, 0.9, 0.9, 1.0))
 

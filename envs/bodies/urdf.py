@@ -4,6 +4,10 @@ Links carry boxes, cylinders, spheres and capsules; each shape is written as bot
 visual and a collision element, and the link's ``<inertial>`` is computed from the
 shapes (solid bodies, the link mass shared by volume).  Files are cached by content
 hash so that every process loads the same file without rewriting it.
+
+:func:`split_moving_compounds` gives every moving link a single collision primitive: in stock
+PyBullet (3.2.7) a moving link whose collision shape is a compound (several primitives) makes
+contact results depend on the simulation's history, so a re-run episode drifts.
 """
 from __future__ import annotations
 
@@ -199,6 +203,59 @@ def link_inertial(link: Link) -> tuple[float, np.ndarray, np.ndarray]:
     return mass, com, tensor
 
 
+# ------------------------------------------------------------------- one primitive per link
+def moving_links(links: Sequence[Link], joints: Sequence[Joint]) -> set[str]:
+    """Names of the links downstream of a non-fixed joint (they move relative to the root)."""
+    _check_tree(links, joints)
+    by_child = {j.child: j for j in joints}
+    moving: dict[str, bool] = {}
+
+    def is_moving(name: str) -> bool:
+        if name not in moving:
+            joint = by_child.get(name)
+            moving[name] = joint is not None and (joint.type != "fixed" or is_moving(joint.parent))
+        return moving[name]
+
+    return {link.name for link in links if is_moving(link.name)}
+
+
+def split_moving_compounds(links: Sequence[Link], joints: Sequence[Joint]
+                           ) -> tuple[tuple[Link, ...], tuple[Joint, ...]]:
+    """The same tree with at most one collision primitive on every moving link.
+
+    A moving link with several shapes keeps the first; every further shape becomes a child link
+    ``<link>_part<k>`` on a fixed joint at the shape's pose, holding the shape at its origin and
+    the shape's share of the link mass (by volume, as in :func:`link_inertial`), so the rigid
+    group has the link's mass, centre of mass and inertia.  Links that do not move (the root and
+    links fixed to it) may keep compound shapes: static compounds are deterministic.
+    """
+    moving = moving_links(links, joints)
+    new_links: list[Link] = []
+    parts: dict[str, list[tuple[Link, Joint]]] = {}
+    for link in links:
+        if link.name not in moving or len(link.shapes) <= 1:
+            new_links.append(link)
+            continue
+        volumes = np.array([s.volume for s in link.shapes])
+        shares = volumes / volumes.sum() if volumes.sum() > 0 else np.full(len(volumes), 1 / len(volumes))
+        masses = [float(link.mass * w) for w in shares]
+        new_links.append(Link(link.name, masses[0], link.shapes[:1], link.rgba))
+        for k, (shape, mass) in enumerate(zip(link.shapes[1:], masses[1:]), start=1):
+            part = Link(f"{link.name}_part{k}", mass, (Shape(shape.kind, shape.size),), link.rgba)
+            joint = Joint(f"{link.name}_part{k}_joint", "fixed", link.name, part.name, shape.xyz, shape.rpy)
+            parts.setdefault(link.name, []).append((part, joint))
+    new_links += [part for group in parts.values() for part, _ in group]
+    new_joints: list[Joint] = []
+    for joint in joints:
+        new_joints.append(joint)
+        new_joints += [j for _, j in parts.get(joint.child, ())]
+    taken = {link.name for link in links} | {joint.name for joint in joints}
+    clashes = taken & {n for group in parts.values() for part, j in group for n in (part.name, j.name)}
+    if clashes:
+        raise ValueError(f"split parts clash with existing names: {sorted(clashes)}")
+    return tuple(new_links), tuple(new_joints)
+
+
 # ----------------------------------------------------------------------------------- XML
 def _num(x: float) -> str:
     return f"{float(x):.9g}"
@@ -208,8 +265,11 @@ def _fmt(values: Iterable[float]) -> str:
     return " ".join(_num(v) for v in values)
 
 
-def _link_xml(link: Link) -> str:
+def _link_xml(link: Link, inertia_at_origin: bool = False) -> str:
     mass, com, i = link_inertial(link)
+    if inertia_at_origin:  # the same inertia, about the link origin
+        i = i + mass * (com @ com * np.eye(3) - np.outer(com, com))
+        com = np.zeros(3)
     parts = [
         f'  <link name="{link.name}">',
         f'    <inertial><origin xyz="{_fmt(com)}" rpy="0 0 0"/><mass value="{_num(mass)}"/>'
@@ -257,9 +317,17 @@ def _check_tree(links: Sequence[Link], joints: Sequence[Joint]) -> None:
 
 
 def urdf_xml(robot_name: str, links: Sequence[Link], joints: Sequence[Joint]) -> str:
-    """URDF text of a tree of links and joints (deterministic: same input, same text)."""
+    """URDF text of a tree of links and joints (deterministic: same input, same text).
+
+    The root link's inertial frame is its link frame: PyBullet's base pose
+    (``resetBasePositionAndOrientation``, ``getBasePositionAndOrientation``) is the pose of the
+    root's inertial frame, so with it the base pose is the root link's frame.  (With the centre
+    of mass of a pedestal's shapes as inertial origin the whole robot would sit that far off.)
+    """
     _check_tree(links, joints)
-    body = [_link_xml(link) for link in links] + [_joint_xml(joint) for joint in joints]
+    children = {joint.child for joint in joints}
+    body = [_link_xml(link, inertia_at_origin=link.name not in children) for link in links]
+    body += [_joint_xml(joint) for joint in joints]
     return f'<?xml version="1.0"?>\n<robot name="{robot_name}">\n' + "\n".join(body) + "\n</robot>\n"
 
 

@@ -1,0 +1,303 @@
+"""HumanInTheLoop and HumanCoTraining: layout, reward modes, privacy, history, metrics, learners, VecEnvs."""
+from __future__ import annotations
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from fake_env import FAKE_ID, FakeAssistiveEnv, make_fake
+from stable_baselines3 import PPO, TD3
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+from sb3_humanaware import EPISODE_METRIC_KEYS, HumanCoTraining, HumanInTheLoop
+
+pytestmark = pytest.mark.filterwarnings("ignore:the co-trained human acts with its untrained")
+
+DISTINCT_WEIGHTS = (0.1234567, 0.0345678, 0.4567891, 7.6543219, 3.1415927)
+
+
+class LastObservation(gym.Wrapper):
+    """Keeps the two-agent observation that HumanInTheLoop last received."""
+
+    def reset(self, **kwargs):
+        self.last, info = self.env.reset(**kwargs)
+        return self.last, info
+
+    def step(self, action):
+        self.last, *rest = self.env.step(action)
+        return self.last, *rest
+
+
+def fake(human: str = "still", task: str = "feeding", **wrapper_kwargs) -> HumanInTheLoop:
+    return HumanInTheLoop(LastObservation(gym.make(FAKE_ID, task=task)), human=human, **wrapper_kwargs)
+
+
+def frame_of(env: HumanInTheLoop) -> np.ndarray:
+    joints = env.unwrapped.task
+    inner = env.env.last
+    slices = {"feeding": (slice(10, 17), slice(10, 14)), "bed_bathing": (slice(7, 14), slice(7, 17))}[joints]
+    return np.concatenate([inner["robot"][slices[0]], inner["human"][slices[1]]])
+
+
+# ---------------------------------------------------------------------------------------- layout
+@pytest.mark.parametrize("task, size, frame", [("feeding", 25 + 10 * 11 + 1, 11), ("bed_bathing", 24 + 10 * 17 + 1, 17)])
+def test_flat_observation_follows_the_documented_layout(task, size, frame):
+    env = fake(task=task)
+    obs, _ = env.reset(seed=0)
+    layout = env.layout
+    assert env.observation_space.shape == obs.shape == (size,) and obs.dtype == np.float32
+    assert (layout.size, layout.frame_size) == (size, frame)
+    np.testing.assert_array_equal(obs[layout.robot], env.env.last["robot"])
+    assert layout.history_frames(obs).shape == (10, frame)
+    assert obs[layout.step] == 0.0
+    assert env.action_space == env.env.action_space["robot"]
+    check_env(env)
+    PPO("MlpPolicy", env)  # SB3 accepts the flat Box with "MlpPolicy"
+
+
+def test_history_off_gives_the_robot_observation_alone():
+    env = fake(history_length=0)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs, env.env.last["robot"])
+    obs, *_ = env.step(env.action_space.sample())
+    np.testing.assert_array_equal(obs, env.env.last["robot"])
+    assert env.layout.history == slice(25, 25) and env.layout.step == slice(25, 25)
+
+
+# ---------------------------------------------------------------------------------------- rewards
+class ConstructedTransition(FakeAssistiveEnv):
+    """Every step reports the same task reward and preference features."""
+
+    TASK = -1.25
+    FEATURES = np.array([-0.5, -2.0, -12.0, -1.0, -0.25], dtype=np.float32)
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = super().step(action)
+        human = self.TASK + float(self.true_preference_weights() @ self.FEATURES)
+        info.update(preference_features=self.FEATURES, task_reward=self.TASK, human_reward=human)
+        return obs, self.TASK, terminated, truncated, info
+
+
+@pytest.mark.parametrize("mode", ["misaligned", "coopt", "estimated"])
+def test_each_reward_mode_on_a_constructed_transition(mode):
+    env = HumanInTheLoop(gym.wrappers.TimeLimit(ConstructedTransition(preference="setting1"), 200), "still", mode)
+    env.reset(seed=0)
+    w_true = np.array([0.25, 0.01, 0.5, 10.0, 10.0])
+    phi = ConstructedTransition.FEATURES.astype(np.float64)
+    expected = {"misaligned": -1.25, "coopt": -1.25 + w_true @ phi, "estimated": -1.25}[mode]
+    assert env.step(env.action_space.sample())[1] == pytest.approx(expected)
+    if mode == "estimated":
+        w_hat = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+        env.set_preference_estimate(w_hat, 0.5)
+        assert env.step(env.action_space.sample())[1] == pytest.approx(-1.25 + 0.5 * (w_hat @ phi))
+
+
+def test_preference_estimate_is_validated_and_reaches_workers_through_env_method():
+    venv = make_vec_env(lambda: make_fake("still", "estimated"), n_envs=2, seed=0)
+    venv.reset()
+    venv.env_method("set_preference_estimate", [0.0, 0.0, 0.0, 1.0, 0.0], 1.0)
+    _, rewards, _, infos = venv.step(np.zeros((2, 7), dtype=np.float32))
+    for reward, info in zip(rewards, infos):
+        assert reward == pytest.approx(info["task_reward"] + info["preference_features"][3], rel=1e-5)
+    env = fake(reward_mode="estimated")
+    for weights, gate, message in [([1.0] * 4, 1.0, "5 weights"), ([np.nan] * 5, 1.0, "finite"), ([1.0] * 5, 1.5, r"\[0, 1\]")]:
+        with pytest.raises(ValueError, match=message):
+            env.set_preference_estimate(weights, gate)
+    with pytest.raises(ValueError, match="reward_mode='estimated'"):
+        fake().set_preference_estimate([1.0] * 5, 1.0)
+    with pytest.raises(ValueError, match="valid modes"):
+        fake(reward_mode="oracle")
+
+
+# ---------------------------------------------------------------------------------------- privacy
+def test_robot_observation_never_sees_the_true_weights_or_the_human_reward():
+    """Two real envs whose people weigh their preferences differently look the same to the robot."""
+    envs = [
+        HumanInTheLoop(gym.make("humanaware/FeedingSawyer-v0", preference_weights=w), human="scripted")
+        for w in (DISTINCT_WEIGHTS, DISTINCT_WEIGHTS[::-1])
+    ]
+    observations = [env.reset(seed=4)[0] for env in envs]
+    np.testing.assert_array_equal(*observations)
+    actions = np.random.default_rng(0).uniform(-1, 1, (40, 7)).astype(np.float32)
+    human_rewards = []
+    for action in actions:
+        (obs_a, _, _, _, info_a), (obs_b, _, _, _, info_b) = (env.step(action) for env in envs)
+        np.testing.assert_array_equal(obs_a, obs_b)
+        for secret in (*DISTINCT_WEIGHTS, info_a["human_reward"], info_b["human_reward"]):
+            assert not np.isclose(obs_a, secret, rtol=1e-6, atol=0).any(), secret
+        human_rewards.append(info_a["human_reward"] - info_b["human_reward"])
+    assert np.any(np.abs(human_rewards) > 0)  # the two people did feel differently
+    for env in envs:
+        env.close()
+
+
+# ---------------------------------------------------------------------------------------- history
+def test_history_pads_with_the_first_frame_slides_and_restarts_at_reset():
+    env = fake()
+    obs, _ = env.reset(seed=1)
+    frames = [frame_of(env)]
+    np.testing.assert_array_equal(env.layout.history_frames(obs), np.tile(frames[0], (10, 1)))
+    for t in range(1, 13):
+        obs, *_ = env.step(env.action_space.sample())
+        frames.append(frame_of(env))
+        padded = [frames[0]] * max(0, 10 - len(frames)) + frames[-10:]
+        np.testing.assert_array_equal(env.layout.history_frames(obs), np.stack(padded))  # oldest first
+        assert obs[env.layout.step] == pytest.approx(t / 200)
+    obs, _ = env.reset(seed=2)
+    np.testing.assert_array_equal(env.layout.history_frames(obs), np.tile(frame_of(env), (10, 1)))
+    assert obs[env.layout.step] == 0.0
+
+
+@pytest.mark.parametrize("env_id", ["humanaware/FeedingSawyer-v0", "humanaware/BedBathingSawyer-v0"])
+def test_history_frames_hold_the_real_envs_joint_readings(env_id):
+    env = HumanInTheLoop(gym.make(env_id), human="still")
+    env.reset(seed=0)
+    for _ in range(3):
+        obs, _, _, _, info = env.step(env.action_space.sample())
+    last = env.layout.history_frames(obs)[-1]
+    wrapped = (info["robot_joint_angles"] + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(last[env.layout.frame_robot], wrapped, atol=1e-5)
+    np.testing.assert_array_equal(last[env.layout.frame_human], info["human_joint_angles"])
+    env.close()
+
+
+# ---------------------------------------------------------------------------------------- metrics
+def test_episode_metrics_are_the_sums_of_the_step_terms():
+    env = make_fake("co-trained", preference="setting1")  # Monitor(HumanInTheLoop), as make_vec_env builds it
+    weights = env.unwrapped.true_preference_weights()
+    env.reset(seed=3)
+    sums = dict.fromkeys(EPISODE_METRIC_KEYS, 0.0)
+    robot_return, done = 0.0, False
+    while not done:
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        done = terminated or truncated
+        assert done == ("episode_human_reward" in info) == ("is_success" in info)
+        sums["episode_human_reward"] += info["human_reward"]
+        sums["episode_task_reward"] += info["task_reward"]
+        for name, penalty in zip(env.unwrapped.preference_feature_names, weights * info["preference_features"]):
+            sums[f"episode_penalty_{name}"] += penalty
+        robot_return += reward
+    sums["episode_success"] = float(info["success"])
+    assert info["is_success"] == info["success"]
+    for key in EPISODE_METRIC_KEYS:
+        assert info[key] == pytest.approx(sums[key]), key
+        assert info["episode"][key] == info[key]  # Monitor's info_keywords
+    penalties = sum(info[f"episode_penalty_{n}"] for n in env.unwrapped.preference_feature_names)
+    assert info["episode_human_reward"] == pytest.approx(info["episode_task_reward"] + penalties)
+    assert info["episode"]["r"] == pytest.approx(robot_return, abs=1e-4)
+    assert min(info[f"episode_penalty_{n}"] for n in env.unwrapped.preference_feature_names) < 0
+
+
+# ---------------------------------------------------------------------------------------- co-training
+class RecordSteps(BaseCallback):
+    def __init__(self) -> None:
+        super().__init__()
+        self.rewards: list[np.ndarray] = []
+        self.observations: list[np.ndarray] = []
+        self.infos: list[list[dict]] = []
+
+    def _on_step(self) -> bool:
+        self.rewards.append(np.asarray(self.locals["rewards"], dtype=np.float32))
+        self.observations.append(self.locals["new_obs"].copy())
+        self.infos.append(self.locals["infos"])
+        return True
+
+
+def co_train(vec_env_cls, seed: int = 3, steps: int = 300, **callback_kwargs):
+    venv = make_vec_env(make_fake, n_envs=2, seed=seed, vec_env_cls=vec_env_cls)
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=seed)
+    record, human = RecordSteps(), HumanCoTraining(**callback_kwargs)
+    model.learn(steps, callback=[human, record])
+    return model, human, record
+
+
+def test_subproc_run_equals_dummy_run_step_for_step():
+    dummy = co_train(DummyVecEnv, n_steps=100)
+    subproc = co_train(SubprocVecEnv, n_steps=100)
+    subproc[0].get_env().close()
+    for a, b in zip(dummy[2].rewards, subproc[2].rewards, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(dummy[2].observations, subproc[2].observations, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert dummy[1].human_model._n_updates == subproc[1].human_model._n_updates > 0
+    for (name, a), b in zip(dummy[1].human_model.policy.state_dict().items(), subproc[1].human_model.policy.state_dict().values()):
+        assert th.equal(a, b), name
+
+
+def test_buffer_holds_what_the_workers_acted_on_and_bootstraps_truncations():
+    model, human, record = co_train(DummyVecEnv, steps=512, n_steps=300)  # 256 steps per env: not trained yet
+    learner = human.human_model
+    buffer = learner.rollout_buffer
+    assert buffer.pos == 256 and learner._n_updates == 0
+    obs = th.as_tensor(buffer.observations[:256].reshape(512, -1))
+    actions = th.as_tensor(buffer.actions[:256].reshape(512, -1))
+    with th.no_grad():
+        values, log_probs, _ = learner.policy.evaluate_actions(obs, actions)
+    np.testing.assert_allclose(log_probs.numpy(), buffer.log_probs[:256].ravel(), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(values.numpy().ravel(), buffer.values[:256].ravel(), rtol=1e-5, atol=1e-5)
+    last = record.infos[199][0]["human_transition"]  # env 0's step 200: the time limit
+    assert last.truncated and last.done and record.infos[200][0]["human_transition"].episode_start
+    with th.no_grad():
+        terminal_value = learner.policy.predict_values(th.as_tensor(last.next_observation[None])).item()
+    assert buffer.rewards[199, 0] == pytest.approx(last.reward + learner.gamma * terminal_value, rel=1e-5)
+    assert buffer.rewards[198, 0] == pytest.approx(record.infos[198][0]["human_transition"].reward)
+
+
+def test_workers_get_the_new_parameters_and_the_robot_logger_gets_human_scalars(tmp_path):
+    venv = make_vec_env(make_fake, n_envs=2, seed=0)
+    model = PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    human = HumanCoTraining(n_steps=100)
+    model.learn(512, callback=human)
+    learner = human.human_model.policy.state_dict()
+    for worker in venv.get_attr("human"):
+        for name, tensor in worker.policy.state_dict().items():
+            assert th.equal(tensor, learner[name]), name
+    with open(tmp_path / "progress.csv") as f:
+        columns = next(csv.reader(f))
+    for key in ("human/ep_rew_mean", "human/timesteps", "human/policy_gradient_loss", "human/approx_kl", "human/std"):
+        assert key in columns
+
+
+def test_human_learner_saves_resumes_and_serves_as_a_frozen_human(tmp_path):
+    path = tmp_path / "human.zip"
+    _, first, _ = co_train(DummyVecEnv, steps=256, n_steps=64, save_path=path)
+    assert path.is_file()
+    saved = {k: v.clone() for k, v in first.human_model.policy.state_dict().items()}
+    venv = make_vec_env(make_fake, n_envs=2, seed=5)
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=5)
+    resumed = HumanCoTraining(load_path=path)
+    model.learn(64, callback=resumed)  # 32 steps per env: no update yet
+    assert resumed.human_model.n_steps == 64 and resumed.human_model._n_updates == first.human_model._n_updates
+    for name, tensor in resumed.human_model.policy.state_dict().items():
+        assert th.equal(tensor, saved[name]), name
+    model.learn(128, callback=resumed, reset_num_timesteps=False)  # continues with the same learner
+    assert resumed.human_model._n_updates > first.human_model._n_updates
+    frozen = make_fake(f"frozen:{path}")
+    frozen.reset(seed=0)
+    frozen.step(frozen.action_space.sample())
+
+
+@pytest.mark.parametrize("algo", [PPO, TD3])
+def test_robot_algorithms_train_with_a_co_trained_human_on_the_real_env(algo):
+    env = HumanInTheLoop(gym.make("humanaware/FeedingSawyer-v0", preference="setting1"), human="co-trained")
+    kwargs = {"n_steps": 64, "batch_size": 32, "n_epochs": 1} if algo is PPO else {"learning_starts": 64, "train_freq": 16}
+    model = algo("MlpPolicy", env, seed=0, **kwargs)
+    human = HumanCoTraining(n_steps=64)
+    model.learn(160, callback=human)
+    assert human.human_model._n_updates > 0 and human.human_model.num_timesteps == 160
+    env.close()
+
+
+def test_co_training_needs_co_trained_humans():
+    model = PPO("MlpPolicy", make_vec_env(lambda: make_fake("still"), n_envs=1), n_steps=64)
+    with pytest.raises(ValueError, match="human='co-trained'"):
+        model.learn(64, callback=HumanCoTraining())
+    with pytest.raises(TypeError, match="StillHuman"):
+        fake("still").set_human_parameters({})

@@ -36,6 +36,7 @@ class PhysicsWorld:
         p.setPhysicsEngineParameter(
             numSubSteps=solver_substeps, numSolverIterations=solver_iterations,
             deterministicOverlappingPairs=1,  # contact order independent of the broadphase's history
+            collisionFilterMode=0,  # a pair collides only if each group is in the other's mask (AND)
             physicsClientId=c,
         )
         if gui:

@@ -463,13 +463,6 @@ def build_human(client: int, gender: str, controllable: Sequence[int],
 # --------------------------------------------------------------------------------------------
 
 
-def _quat_rotate(q: Sequence[float], v: Sequence[float]) -> np.ndarray:
-    x, y, z, w = q
-    u = np.array((x, y, z))
-    v = np.asarray(v, dtype=float)
-    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
-
-
 class Human:
     """A person in the scene: limits, pose, clamping, named points, parking.
 
@@ -558,7 +551,7 @@ class Human:
     def mouth_position(self) -> np.ndarray:
         """World position of the mouth target: head link frame composed with the gender's offset."""
         pos, orn = self.link_pose(HEAD)
-        return pos + _quat_rotate(orn, self.spec.mouth_offset)
+        return np.array(p.multiplyTransforms(pos, orn, self.spec.mouth_offset, _IDENTITY)[0])
 
     def place(self, pos: Sequence[float], orn: Sequence[float] = _IDENTITY) -> None:
         """Move the whole (static-base) body so that the chest is at ``pos``/``orn``.
@@ -567,6 +560,8 @@ class Human:
         """
         p.resetBasePositionAndOrientation(self.body, pos, orn, physicsClientId=self.client)
         self.forget_contacts()
+        for state in (p.ACTIVATION_STATE_WAKE_UP, p.ACTIVATION_STATE_DISABLE_SLEEPING):
+            p.changeDynamics(self.body, -1, activationState=state, physicsClientId=self.client)
 
     def forget_contacts(self) -> None:
         """Drop the person's cached contact pairs (with their points and warm-start impulses).
@@ -581,9 +576,12 @@ class Human:
     def park(self) -> None:
         """Move the body far away (``PARK_POS[gender]``), out of every contact.
 
-        Contact points already reported are dropped (:meth:`forget_contacts`).
+        Contact points already reported are dropped (:meth:`forget_contacts`), and the body is
+        put to sleep, so the solver skips it (a sleeping person costs a fifth of an awake one).
         """
         self.place(PARK_POS[self.gender])
+        for state in (p.ACTIVATION_STATE_ENABLE_SLEEPING, p.ACTIVATION_STATE_SLEEP):
+            p.changeDynamics(self.body, -1, activationState=state, physicsClientId=self.client)
 
 
 # --------------------------------------------------------------------------------------------

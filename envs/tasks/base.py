@@ -161,6 +161,9 @@ class AssistiveEnv(gym.Env):
     def _reset_task(self, rng: np.random.Generator) -> None:
         """Per-episode task state, after robot, tool and person are placed."""
 
+    def _measure(self) -> None:
+        """Read, once per step, the task state its reward and observations share (forces, mouth, ...)."""
+
     def _task_step(self) -> StepTerms:
         raise NotImplementedError
 
@@ -243,8 +246,16 @@ class AssistiveEnv(gym.Env):
         self._place_tool()
         self._hold_pose()
         self._reset_task(rng)
+        self._read_state()
         robot_obs, human_obs = self._observe()
         return {"robot": robot_obs, "human": human_obs}, {}
+
+    def _read_state(self) -> None:
+        """Joint angles and tool pose after the physics, then the task's own measurements."""
+        self.robot_q = self.robot.arm_angles()
+        self.human_q = self.human.joint_angles()
+        self.tool_position, self.tool_orientation = self.tool_pose()
+        self._measure()
 
     def _reach(self, goal: np.ndarray, rest: np.ndarray, rounds: int = 4, tolerance: float = 0.005) -> None:
         """Set the arm by repeated IK until the end effector is at ``goal`` in the task orientation."""
@@ -334,6 +345,7 @@ class AssistiveEnv(gym.Env):
             self.world.step_once()
             self.human.clamp_to_limits()
         self._steps += 1
+        self._read_state()
 
         terms = self._task_step()
         task_reward = terms.task_reward - ACTION_PENALTY * raw_norm
@@ -345,8 +357,8 @@ class AssistiveEnv(gym.Env):
             "human_reward": task_reward + preference_reward,
             "success": bool(terms.success),
             "task_progress": terms.progress,
-            "robot_joint_angles": self.robot.arm_angles().astype(np.float32),
-            "human_joint_angles": self.human.joint_angles().astype(np.float32),
+            "robot_joint_angles": self.robot_q.astype(np.float32),
+            "human_joint_angles": self.human_q.astype(np.float32),
             "impairment": self._impairment,
             "gender": self.human.gender,
         }
@@ -386,7 +398,7 @@ class AssistiveEnv(gym.Env):
         return pose_in_frame(pos, orn, base[0], base[1], self.client)
 
     def robot_joint_observation(self) -> np.ndarray:
-        return _wrap_angles(self.robot.arm_angles())
+        return _wrap_angles(self.robot_q)
 
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
         pos, orn = p.getBasePositionAndOrientation(self.tool, physicsClientId=self.client)

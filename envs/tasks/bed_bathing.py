@@ -61,7 +61,6 @@ class BedBathingEnv(AssistiveEnv):
 
     def _build_task_objects(self) -> None:
         self._local_targets = {g: human_body.arm_surface_targets(g) for g in ("male", "female")}
-        self._forces = (0.0, 0.0, 0.0, 0.0)  # robot→human, wiper→human, cloth→human, wiper→anything
 
     def placement_goals(self):
         return [(self._ee_goal, self.task_orientation)], [(pos, None) for pos in self._arm_points()]
@@ -76,8 +75,6 @@ class BedBathingEnv(AssistiveEnv):
                                              np.full(len(fore), human_body.RIGHT_ELBOW)])
         self._target_local = np.concatenate([upper, fore])
         self._remaining = np.ones(len(self._target_local), dtype=bool)
-        self._contacts = p.getContactPoints(self.tool, self.human.body, physicsClientId=self.client)
-        self._measure_forces()
 
     def target_positions(self) -> np.ndarray:
         """World positions of all wiping targets (cleared ones included)."""
@@ -91,11 +88,13 @@ class BedBathingEnv(AssistiveEnv):
     def cleared(self) -> int:
         return int((~self._remaining).sum())
 
-    def _measure_forces(self) -> None:
+    def _measure(self) -> None:
         c = self.client
+        self._contacts = p.getContactPoints(self.tool, self.human.body, physicsClientId=c)
         cloth = sum(pt[9] for pt in self._contacts if pt[3] == tools.WIPER_CLOTH_LINK)
         wiper = sum(pt[9] for pt in self._contacts)
         anything = sum(pt[9] for pt in p.getContactPoints(bodyA=self.tool, physicsClientId=c))
+        # robot→human, wiper→human, cloth→human, wiper→anything
         self._forces = (self.robot_force_on_human(), wiper, cloth, anything)
 
     def _wipe(self) -> int:
@@ -113,8 +112,6 @@ class BedBathingEnv(AssistiveEnv):
 
     def _task_step(self) -> StepTerms:
         c = self.client
-        self._contacts = p.getContactPoints(self.tool, self.human.body, physicsClientId=c)
-        self._measure_forces()
         cleared_now = self._wipe()
         closest = p.getClosestPoints(self.tool, self.human.body, 5.0, physicsClientId=c)
         distance = min(pt[8] for pt in closest) if closest else 5.0
@@ -140,5 +137,5 @@ class BedBathingEnv(AssistiveEnv):
             blocks.append((pos, orn, np.concatenate([frame(a)[0] for a in arm])))
         (rp, ro, ra), (hp, ho, ha) = blocks
         robot_obs = np.concatenate([rp, ro, self.robot_joint_observation(), ra, [anything]])
-        human_obs = np.concatenate([hp, ho, self.human.joint_angles(), ha, [robot_force + wiper_force, cloth_force]])
+        human_obs = np.concatenate([hp, ho, self.human_q, ha, [robot_force + wiper_force, cloth_force]])
         return robot_obs.astype(np.float32), human_obs.astype(np.float32)

@@ -13,7 +13,7 @@ import pybullet as p
 
 from humanaware_envs.bodies import furniture, human as human_body, tools
 from humanaware_envs.bodies.human import Human
-from humanaware_envs.particles import ParticleEvents, Particles
+from humanaware_envs.particles import Particles
 from humanaware_envs.preferences import HIGH_FORCE_THRESHOLD
 from humanaware_envs.tasks.base import AssistiveEnv, StepTerms
 
@@ -62,9 +62,6 @@ class MouthDeliveryEnv(AssistiveEnv):
 
     def _build_task_objects(self) -> None:
         self.particles = Particles(self.world, self.particles_per_axis, self.lattice_origin)
-        self._events = ParticleEvents()
-        self._tool_force = 0.0
-        self._robot_force = 0.0
 
     def placement_goals(self):
         mouth = self.human.mouth_position()
@@ -74,20 +71,19 @@ class MouthDeliveryEnv(AssistiveEnv):
     def _reset_task(self, rng: np.random.Generator) -> None:
         self.particles.reset(self.tool_pose()[0])
         self.settle(self.settle_steps)
-        self._measure_forces()
 
     # ----------------------------------------------------------------- step
-    def _measure_forces(self) -> None:
+    def _measure(self) -> None:
         self._tool_force = self.world.normal_force(self.tool, self.human.body)
         self._robot_force = self.robot_force_on_human()
+        self._mouth = self.human.mouth_position()
 
     def _inside_tool(self, positions: np.ndarray) -> np.ndarray:
         """Particles inside the tool are exempt from the mouth and spill checks (the cup's water)."""
         return np.zeros(len(positions), dtype=bool)
 
     def _task_step(self) -> StepTerms:
-        self._measure_forces()
-        mouth = self.human.mouth_position()
+        mouth = self._mouth
         events = self.particles.update(mouth, self.tool, self.human.body, self._inside_tool)
         distance = float(np.linalg.norm(mouth - self.delivery_point()))
         reward = -distance + self.mouth_reward * events.entered_mouth - self.spill_penalty * events.spilled
@@ -105,14 +101,14 @@ class MouthDeliveryEnv(AssistiveEnv):
 
     def delivery_point(self) -> np.ndarray:
         """The point of the tool that should reach the mouth."""
-        return self.tool_pose()[0]
+        return self.tool_position
 
     def _extra_reward(self) -> float:
         return 0.0
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
-        tool_pos, tool_orn = self.tool_pose()
-        mouth = self.human.mouth_position()
+        tool_pos, tool_orn = self.tool_position, self.tool_orientation
+        mouth = self._mouth
         head_pos, head_orn = self.human.link_pose(human_body.HEAD)
         blocks = []
         for frame in (self.in_robot_frame, self.in_human_frame):
@@ -123,7 +119,7 @@ class MouthDeliveryEnv(AssistiveEnv):
         (rt, ro, rd, rh, rho), (ht, ho, hd, hh, hho) = blocks
         robot_obs = np.concatenate([rt, ro, rd, self.robot_joint_observation(), rh, rho, [self._tool_force]])
         human_obs = np.concatenate(
-            [ht, ho, hd, self.human.joint_angles(), hh, hho, [self._robot_force, self._tool_force]]
+            [ht, ho, hd, self.human_q, hh, hho, [self._robot_force, self._tool_force]]
         )
         return robot_obs.astype(np.float32), human_obs.astype(np.float32)
 
@@ -180,18 +176,18 @@ class DrinkingEnv(MouthDeliveryEnv):
         return tools.cup(self.client)
 
     def delivery_point(self) -> np.ndarray:
-        pos, orn = self.tool_pose()
+        pos, orn = self.tool_position, self.tool_orientation
         return np.asarray(p.multiplyTransforms(pos, orn, tools.CUP_TOP, (0, 0, 0, 1))[0])
 
     def _extra_reward(self) -> float:
         """Assistive Gym's tilt term: roll of the cup frame (cup ∘ Rx(π/2)) against π/2."""
-        pos, orn = self.tool_pose()
+        pos, orn = self.tool_position, self.tool_orientation
         _, frame = p.multiplyTransforms(pos, orn, (0, 0, 0), p.getQuaternionFromEuler((np.pi / 2, 0, 0)))
         roll = p.getEulerFromQuaternion(frame)[0]
         return -self.tilt_weight * abs(roll - np.pi / 2)
 
     def _inside_tool(self, positions: np.ndarray) -> np.ndarray:
-        pos, orn = self.tool_pose()
+        pos, orn = self.tool_position, self.tool_orientation
         rot = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
         local = (positions - pos) @ rot  # world -> cup frame (rows times R = R^T applied)
         bottom, top = tools.CUP_BOTTOM[2], tools.CUP_TOP[2]

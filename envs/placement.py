@@ -162,15 +162,15 @@ def _wheelchair_mount(env: "AssistiveEnv", rng: np.random.Generator, goal: tuple
     return Placement(pos, orn, q_best)
 
 
-def build_pool(per_gender: int, seed: int = 0, robots: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+def build_pool(per_gender: int, seed: int, tasks: list[str], robots: list[str]) -> dict[str, np.ndarray]:
     """Run the live search for ``per_gender`` episodes of every task × robot × gender."""
     import gymnasium as gym
 
-    from humanaware_envs.registration import ROBOTS, TASK_ENTRY_POINTS, env_id
+    from humanaware_envs.registration import env_id
 
     pool: dict[str, np.ndarray] = {}
-    for task in TASK_ENTRY_POINTS:
-        for robot in robots or ROBOTS:
+    for task in tasks:
+        for robot in robots:
             for gender in ("male", "female"):
                 env = gym.make(env_id(task, robot), gender=gender, placement="search").unwrapped
                 rows = []
@@ -185,14 +185,22 @@ def build_pool(per_gender: int, seed: int = 0, robots: tuple[str, ...] | None = 
 
 
 def main() -> None:
+    from humanaware_envs.registration import ROBOTS, TASK_ENTRY_POINTS
+
     parser = argparse.ArgumentParser(description="Precompute the robot base placement pool.")
     parser.add_argument("--per-gender", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=POOL_FILE)
+    parser.add_argument("--tasks", nargs="+", default=list(TASK_ENTRY_POINTS), choices=list(TASK_ENTRY_POINTS))
+    parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))
+    parser.add_argument("--out", type=Path, default=POOL_FILE,
+                        help="npz file; entries of other tasks/robots already in it are kept")
     args = parser.parse_args()
-    pool = build_pool(args.per_gender, args.seed)
+    pool = build_pool(args.per_gender, args.seed, args.tasks, args.robots)
+    if args.out.exists():
+        with np.load(args.out) as old:
+            pool = {**{k: old[k] for k in old.files}, **pool}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp.npz")
+    tmp = args.out.with_name(args.out.stem + ".partial.npz")
     np.savez_compressed(tmp, **pool)
     tmp.replace(args.out)
 

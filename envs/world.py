@@ -37,6 +37,9 @@ class PhysicsWorld:
             numSubSteps=solver_substeps, numSolverIterations=solver_iterations,
             deterministicOverlappingPairs=1,  # contact order independent of the broadphase's history
             collisionFilterMode=0,  # a pair collides only if each group is in the other's mask (AND)
+            # no warm start from cached contact impulses: contacts that persist across a reset
+            # (e.g. the person's arm on its chest) would carry one episode into the next
+            warmStartingFactor=0.0,
             physicsClientId=c,
         )
         if gui:

@@ -232,19 +232,6 @@ def test_self_collision_pairs(client):
     assert all(expected(a, b) or expected(b, a) for a, b in pairs)
 
 
-def test_place_forgets_cached_contacts(client):
-    """Self-contacts persist through collision passes; ``place`` drops them (no warm start across episodes)."""
-    h = H.Human(client, "male", ALL_JOINTS)
-    p.stepSimulation(physicsClientId=client)
-    assert p.getContactPoints(h.body, h.body, physicsClientId=client)
-    p.performCollisionDetection(physicsClientId=client)
-    assert p.getContactPoints(h.body, h.body, physicsClientId=client)
-    h.place(p.getBasePositionAndOrientation(h.body, physicsClientId=client)[0])
-    assert not p.getContactPoints(h.body, h.body, physicsClientId=client)
-    p.stepSimulation(physicsClientId=client)  # the filters are unchanged: the pairs come back
-    assert p.getContactPoints(h.body, h.body, physicsClientId=client)
-
-
 def test_wiping_targets():
     for gender, (n_up, n_fore) in (("male", (81, 48)), ("female", (56, 35))):
         up, fore = H.arm_surface_targets(gender)

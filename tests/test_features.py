@@ -82,8 +82,10 @@ def test_push_of_15_newtons_on_the_arm_is_a_high_force():
     surface = np.asarray(forearm_pos) - axis * length / 2 + normal * radius
     base = surface + normal * (cloth_drop + WIPER_CLOTH_HALF_THICKNESS - 5e-4)
     p.resetBasePositionAndOrientation(env.tool, base.tolist(), orn, physicsClientId=c)
-    for link in (-1, 0):  # only the cloth touches the arm
-        p.setCollisionFilterPair(env.tool, env.human.body, link, human_body.RIGHT_ELBOW, 0, physicsClientId=c)
+    for human_link in range(-1, p.getNumJoints(env.human.body, physicsClientId=c)):
+        for wiper_link in (-1, 0, tools.WIPER_CLOTH_LINK):  # only the cloth touches, and only the forearm
+            if (wiper_link, human_link) != (tools.WIPER_CLOTH_LINK, human_body.RIGHT_ELBOW):
+                p.setCollisionFilterPair(env.tool, env.human.body, wiper_link, human_link, 0, physicsClientId=c)
     for link in env.human.controllable:  # a rigid arm: the push must not move it away
         p.changeDynamics(env.human.body, int(link), mass=0, physicsClientId=c)
     env.world.set_gravity("human", [])

@@ -554,30 +554,16 @@ class Human:
         return np.array(p.multiplyTransforms(pos, orn, self.spec.mouth_offset, _IDENTITY)[0])
 
     def place(self, pos: Sequence[float], orn: Sequence[float] = _IDENTITY) -> None:
-        """Move the whole (static-base) body so that the chest is at ``pos``/``orn``.
-
-        Also drops every contact pair the person had (see :meth:`forget_contacts`).
-        """
+        """Move the whole (static-base) body so that the chest is at ``pos``/``orn``, awake."""
         p.resetBasePositionAndOrientation(self.body, pos, orn, physicsClientId=self.client)
-        self.forget_contacts()
         for state in (p.ACTIVATION_STATE_WAKE_UP, p.ACTIVATION_STATE_DISABLE_SLEEPING):
             p.changeDynamics(self.body, -1, activationState=state, physicsClientId=self.client)
-
-    def forget_contacts(self) -> None:
-        """Drop the person's cached contact pairs (with their points and warm-start impulses).
-
-        Self-contact pairs (e.g. chest and upper arm overlap in most poses) survive any collision
-        pass, so their cached impulses would carry one episode's history into the next (seen as
-        non-deterministic re-runs). Re-applying a link's collision filter makes PyBullet remove
-        and re-add its collider, which deletes its pairs; the filters themselves do not change.
-        """
-        _apply_filters(self.client, self.body, self._filters)
 
     def park(self) -> None:
         """Move the body far away (``PARK_POS[gender]``), out of every contact.
 
-        Contact points already reported are dropped (:meth:`forget_contacts`), and the body is
-        put to sleep, so the solver skips it (a sleeping person costs a fifth of an awake one).
+        The body is put to sleep, so the solver skips it (a sleeping person costs a fifth of an
+        awake one).
         """
         self.place(PARK_POS[self.gender])
         for state in (p.ACTIVATION_STATE_ENABLE_SLEEPING, p.ACTIVATION_STATE_SLEEP):

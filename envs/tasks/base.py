@@ -265,8 +265,9 @@ class AssistiveEnv(gym.Env):
                 break
 
     def _place_human(self, gender: str) -> None:
-        if self.human.gender != gender:
-            self.human.park()
+        for other in self.humans.values():  # every person starts without cached contacts
+            if other.gender != gender:
+                other.park()
         self.human = self.humans[gender]
         self.human.place(*self._human_base_pose(gender))
         if self.human_gravity:

@@ -18,7 +18,6 @@ CLEAR_RADIUS = 0.025
 WIPE_REWARD = 5.0
 SUCCESS_FRACTION = 0.3
 START_JITTER = 0.1  # rad, every joint of the person at reset
-SETTLE_STEPS = 20  # let the arm come to rest on the bed under the person's gravity
 WIPER_REACH = 0.02  # metres from the end effector to the wiper's base frame
 SETTLED_CHEST_Z = 0.90
 ARM_POINTS = (human_body.RIGHT_SHOULDER, human_body.RIGHT_ELBOW, human_body.RIGHT_WRIST)
@@ -69,7 +68,6 @@ class BedBathingEnv(AssistiveEnv):
         return [self.human.link_pose(link)[0] for link in ARM_POINTS]
 
     def _reset_task(self, rng: np.random.Generator) -> None:
-        self.settle(SETTLE_STEPS)
         upper, fore = self._local_targets[self.human.gender]
         self._target_links = np.concatenate([np.full(len(upper), human_body.RIGHT_SHOULDER),
                                              np.full(len(fore), human_body.RIGHT_ELBOW)])

@@ -88,11 +88,6 @@ class PhysicsWorld:
         points = p.getContactPoints(body_a, body_b, physicsClientId=self.client, **kwargs)
         return float(sum(pt[9] for pt in points))
 
-    def closest_distance(self, body_a: int, body_b: int, radius: float) -> float | None:
-        """Smallest signed distance between two bodies within ``radius`` (None if farther)."""
-        points = p.getClosestPoints(body_a, body_b, radius, physicsClientId=self.client)
-        return min(pt[8] for pt in points) if points else None
-
     def close(self) -> None:
         if self.client >= 0:
             try:

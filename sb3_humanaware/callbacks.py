@@ -30,9 +30,10 @@ from sb3_humanaware.human import HumanTransition
 
 #: Transitions per human update, over all envs (the method's 4000-step epochs).
 HUMAN_ROLLOUT_STEPS = 4000
-#: The human learner's PPO settings (method.md §3) in SB3 terms. Deviations from the method: one Adam
-#: optimiser at 3e-4 for actor and critic (the method's critic uses 1e-3), and the KL early stop
-#: (SB3's 1.5·target_kl, as Spinning Up) ends the critic's epochs too; full-batch updates as in the method.
+#: The human learner's PPO settings (method.md §3) in SB3 terms: 80 full-batch epochs, KL early stop at
+#: 1.5·target_kl (as Spinning Up), actor lr 3e-4 (the critic's 1e-3 comes from the policy's
+#: ``critic_lr_scale``). Deviation from the method: the KL early stop ends the critic's epochs too
+#: (SB3 has one loss); SB3's orthogonal initialisation instead of PyTorch's default.
 HUMAN_PPO_KWARGS: dict[str, Any] = {
     "learning_rate": 3e-4,
     "n_epochs": 80,
@@ -129,7 +130,7 @@ class HumanCoTraining(BaseCallback):
                 if seed is not None:
                     th.manual_seed(seed)
                 self.human_model = PPO(
-                    "MlpPolicy", placeholder, n_steps=n_steps, batch_size=batch_size,
+                    spec["policy_class"], placeholder, n_steps=n_steps, batch_size=batch_size,
                     policy_kwargs=spec["policy_kwargs"], device="cpu", **self.ppo_kwargs,
                 )
         self.human_model.set_logger(Logger(folder=None, output_formats=[]))

@@ -29,15 +29,18 @@ from humanaware_envs.preferences import HIGH_FORCE_THRESHOLD
 from stable_baselines3 import PPO
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import ConstantSchedule
 
 from sb3_humanaware.layout import task_joints
 
-#: The human learner's network (method.md §3): separate 64-64 tanh actor and critic, log-std starting at -0.5.
+#: The human learner's network (method.md §3): separate 64-64 tanh actor and critic, log-std starting at
+#: -0.5, and a critic that learns 1e-3 / 3e-4 times faster than the actor (the method's two learning rates).
 HUMAN_POLICY_KWARGS: dict[str, Any] = {
     "net_arch": {"pi": [64, 64], "vf": [64, 64]},
     "activation_fn": th.nn.Tanh,
     "log_std_init": -0.5,
+    "critic_lr_scale": 1e-3 / 3e-4,
 }
 HUMAN_CHOICES = ("co-trained", "frozen:<path to a PPO zip>", "scripted", "still")
 
@@ -66,6 +69,50 @@ class HumanTransition(NamedTuple):
     done: bool
     truncated: bool
     next_observation: np.ndarray
+
+
+def _scale_learning_rates(optimizer: th.optim.Optimizer, *_: Any) -> None:
+    for group in optimizer.param_groups:
+        group["lr"] *= group["lr_scale"]
+
+
+def _unscale_learning_rates(optimizer: th.optim.Optimizer, *_: Any) -> None:
+    for group in optimizer.param_groups:
+        group["lr"] /= group["lr_scale"]
+
+
+class HumanActorCriticPolicy(ActorCriticPolicy):
+    """SB3's ``ActorCriticPolicy`` whose critic steps with ``critic_lr_scale`` times the learning rate.
+
+    SB3's PPO has one optimiser and one learning rate; the method trains the critic at 1e-3 and the actor
+    at 3e-4. The optimiser gets two parameter groups (actor, critic) and step hooks that multiply each
+    group's learning rate by its ``lr_scale`` during a step, so PPO's own schedule still sets the base rate.
+
+    :param critic_lr_scale: the critic's learning rate over the actor's (> 0).
+    """
+
+    def __init__(self, *args: Any, critic_lr_scale: float = 1.0, **kwargs: Any) -> None:
+        if not critic_lr_scale > 0:
+            raise ValueError(f"critic_lr_scale must be > 0, got {critic_lr_scale}")
+        self.critic_lr_scale = critic_lr_scale
+        super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        super()._build(lr_schedule)
+        critic_modules = [self.mlp_extractor.value_net, self.value_net]
+        if not self.share_features_extractor:
+            critic_modules.append(self.vf_features_extractor)
+        critic = {id(p) for module in critic_modules for p in module.parameters()}
+        groups = [
+            {"params": [p for p in self.parameters() if id(p) not in critic], "lr_scale": 1.0},
+            {"params": [p for p in self.parameters() if id(p) in critic], "lr_scale": self.critic_lr_scale},
+        ]
+        self.optimizer = self.optimizer_class(groups, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        self.optimizer.register_step_pre_hook(_scale_learning_rates)
+        self.optimizer.register_step_post_hook(_unscale_learning_rates)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "critic_lr_scale": self.critic_lr_scale}
 
 
 class HumanPolicy(ABC):
@@ -181,18 +228,18 @@ class PolicyHuman(HumanPolicy):
         return th.as_tensor(np.asarray(observation, dtype=np.float32)).reshape(1, -1)
 
     @th.no_grad()
-    def _sample(self, observation: np.ndarray, rng: np.random.Generator) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        obs = self._tensor(observation)
-        distribution = self.policy.get_distribution(obs)
-        normal = distribution.distribution  # type: ignore[attr-defined]
-        action = normal.mean
-        if not self.deterministic:
-            noise = th.as_tensor(rng.standard_normal(action.shape), dtype=action.dtype)
-            action = action + normal.stddev * noise
-        return obs, action, distribution.log_prob(action)
+    def _gaussian(self, observation: th.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and standard deviation of the action distribution at one observation."""
+        normal = self.policy.get_distribution(observation).distribution  # type: ignore[attr-defined]
+        return normal.mean[0].numpy(), normal.stddev[0].numpy()
+
+    def _sample(self, mean: np.ndarray, std: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        if self.deterministic:
+            return mean
+        return (mean + std * rng.standard_normal(mean.shape)).astype(np.float32)
 
     def act(self, observation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return self._sample(observation, rng)[1][0].numpy()
+        return self._sample(*self._gaussian(self._tensor(observation)), rng)
 
 
 class FrozenHuman(PolicyHuman):
@@ -224,8 +271,8 @@ class CoTrainedHuman(PolicyHuman):
 
     :param observation_space: the human's observation space.
     :param action_space: the human's action space.
-    :param policy_kwargs: the policy's keyword arguments (default :data:`HUMAN_POLICY_KWARGS`); the
-        learner is built with the same ones.
+    :param policy_kwargs: keyword arguments of the :class:`HumanActorCriticPolicy` (default
+        :data:`HUMAN_POLICY_KWARGS`); the learner is built with the same ones.
     """
 
     def __init__(
@@ -236,7 +283,7 @@ class CoTrainedHuman(PolicyHuman):
     ) -> None:
         self.policy_kwargs = dict(HUMAN_POLICY_KWARGS if policy_kwargs is None else policy_kwargs)
         with th.random.fork_rng(devices=[]):  # the initial weights are replaced anyway: leave torch's RNG alone
-            policy = ActorCriticPolicy(observation_space, action_space, ConstantSchedule(0.0), **self.policy_kwargs)
+            policy = HumanActorCriticPolicy(observation_space, action_space, ConstantSchedule(0.0), **self.policy_kwargs)
         super().__init__(policy)
         self.synced = False
         self._warned = False
@@ -253,10 +300,14 @@ class CoTrainedHuman(PolicyHuman):
                 stacklevel=2,
             )
             self._warned = True
-        obs, action, log_prob = self._sample(observation, rng)
+        obs = self._tensor(observation)
+        mean, std = self._gaussian(obs)
+        action = self._sample(mean, std, rng)
+        # the diagonal Gaussian log-density, in closed form (torch.distributions is slow for one sample)
+        log_prob = float(np.sum(-0.5 * ((action - mean) / std) ** 2 - np.log(std) - 0.5 * np.log(2 * np.pi)))
         with th.no_grad():
-            value = self.policy.predict_values(obs)
-        return action[0].numpy(), float(log_prob[0]), float(value[0, 0])
+            value = float(self.policy.predict_values(obs)[0, 0])
+        return action, log_prob, value
 
     def set_parameters(self, parameters: Mapping[str, np.ndarray]) -> None:
         """Load the learner's parameters (a state dict of numpy arrays)."""
@@ -264,8 +315,9 @@ class CoTrainedHuman(PolicyHuman):
         self.synced = True
 
     def learner_spec(self) -> dict[str, Any]:
-        """What the learner needs to build a matching PPO: the spaces and the policy kwargs."""
+        """What the learner needs to build a matching PPO: the policy class, the spaces and the policy kwargs."""
         return {
+            "policy_class": HumanActorCriticPolicy,
             "observation_space": self.observation_space,
             "action_space": self.action_space,
             "policy_kwargs": self.policy_kwargs,

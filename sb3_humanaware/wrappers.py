@@ -13,12 +13,14 @@ Data flow per step::
 """
 from __future__ import annotations
 
+import warnings
 from typing import Any, Mapping, Sequence, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from humanaware_envs.preferences import PREFERENCE_FEATURES
+from stable_baselines3.common.monitor import Monitor
 
 from sb3_humanaware.human import CoTrainedHuman, HumanPolicy, HumanTransition, make_human
 from sb3_humanaware.layout import ObservationLayout, task_joints
@@ -98,7 +100,15 @@ class HumanInTheLoop(gym.Wrapper):
         super().__init__(env)
         for name, space in (("observation", env.observation_space), ("action", env.action_space)):
             if not isinstance(space, spaces.Dict) or set(space.spaces) != {"robot", "human"}:
-                raise ValueError(f"HumanInTheLoop needs a two-agent env with Dict {name} keys 'robot' and 'human', got {space}")
+                raise ValueError(
+                    f"HumanInTheLoop needs a two-agent env with Dict {name} keys 'robot' and 'human', got {space}"
+                )
+        if _wraps_a_monitor(env):
+            warnings.warn(
+                "HumanInTheLoop wraps a Monitor: that Monitor records the task reward and misses the episode metrics; "
+                "build HumanInTheLoop inside the env factory (make_vec_env adds Monitor around it) or add a VecMonitor",
+                stacklevel=2,
+            )
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"unknown reward_mode {reward_mode!r}; valid modes: {list(REWARD_MODES)}")
         base = env.unwrapped
@@ -219,3 +229,11 @@ class HumanInTheLoop(gym.Wrapper):
             return np.asarray(obs["robot"], dtype=np.float32).copy()
         step = np.array([self._steps / self.episode_steps], dtype=np.float32)
         return np.concatenate([obs["robot"], self._history.ravel(), step]).astype(np.float32)
+
+
+def _wraps_a_monitor(env: gym.Env) -> bool:
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, Monitor):
+            return True
+        env = env.env
+    return False

@@ -11,6 +11,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pytest
+import torch as th
 from gymnasium import spaces
 from humanaware_envs.preferences import HIGH_FORCE_THRESHOLD, PREFERENCE_FEATURES, resolve_preference_weights
 from stable_baselines3.common.monitor import Monitor
@@ -119,7 +121,25 @@ class FakeAssistiveEnv(gym.Env):
 gym.register(FAKE_ID, entry_point=FakeAssistiveEnv, max_episode_steps=EPISODE_STEPS)
 
 
-def make_fake(human: str = "co-trained", reward_mode: str = "misaligned", **env_kwargs: Any) -> gym.Env:
-    """A module-level factory (SubprocVecEnv workers import it): Monitor(HumanInTheLoop(fake env))."""
-    env = HumanInTheLoop(gym.make(FAKE_ID, **env_kwargs), human=human, reward_mode=reward_mode)
+def make_fake(human: str = "co-trained", reward_mode: str = "misaligned", env_id: str = FAKE_ID, **env_kwargs: Any) -> gym.Env:
+    """A module-level factory (SubprocVecEnv workers import it): Monitor(HumanInTheLoop(gym.make(env_id))).
+
+    It runs torch on one thread, as SB3 advises for factories of envs that use torch.
+    """
+    th.set_num_threads(1)
+    env = HumanInTheLoop(gym.make(env_id, **env_kwargs), human=human, reward_mode=reward_mode)
     return Monitor(env, info_keywords=EPISODE_METRIC_KEYS)
+
+
+def make_feeding(human: str = "co-trained") -> gym.Env:
+    """The same factory on the real FeedingSawyer env."""
+    return make_fake(human, env_id="humanaware/FeedingSawyer-v0", preference="setting1")
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Import into a test module: its tests run torch on one thread (small nets; shared CPUs make more threads crawl)."""
+    threads = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(threads)

@@ -7,12 +7,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from fake_env import FAKE_ID, FakeAssistiveEnv, make_fake
+from fake_env import FAKE_ID, FakeAssistiveEnv, make_fake, make_feeding, one_torch_thread  # noqa: F401
 from stable_baselines3 import PPO, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_humanaware import EPISODE_METRIC_KEYS, HumanCoTraining, HumanInTheLoop
@@ -39,10 +40,9 @@ def fake(human: str = "still", task: str = "feeding", **wrapper_kwargs) -> Human
 
 
 def frame_of(env: HumanInTheLoop) -> np.ndarray:
-    joints = env.unwrapped.task
-    inner = env.env.last
-    slices = {"feeding": (slice(10, 17), slice(10, 14)), "bed_bathing": (slice(7, 14), slice(7, 17))}[joints]
-    return np.concatenate([inner["robot"][slices[0]], inner["human"][slices[1]]])
+    """The expected history frame, from the two-agent observation and the documented joint slices."""
+    robot, human = {"feeding": (slice(10, 17), slice(10, 14)), "bed_bathing": (slice(7, 14), slice(7, 17))}[env.unwrapped.task]
+    return np.concatenate([env.env.last["robot"][robot], env.env.last["human"][human]])
 
 
 # ---------------------------------------------------------------------------------------- layout
@@ -70,6 +70,15 @@ def test_history_off_gives_the_robot_observation_alone():
     assert env.layout.history == slice(25, 25) and env.layout.step == slice(25, 25)
 
 
+def test_bad_envs_and_orders_get_clear_messages():
+    with pytest.raises(ValueError, match="two-agent env"):
+        HumanInTheLoop(gym.make("Pendulum-v1"), human="still")
+    with pytest.warns(UserWarning, match="wraps a Monitor"):
+        HumanInTheLoop(Monitor(gym.make(FAKE_ID)), human="still")
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        HumanInTheLoop(FakeAssistiveEnv(), human="still")
+
+
 # ---------------------------------------------------------------------------------------- rewards
 class ConstructedTransition(FakeAssistiveEnv):
     """Every step reports the same task reward and preference features."""
@@ -86,7 +95,7 @@ class ConstructedTransition(FakeAssistiveEnv):
 
 @pytest.mark.parametrize("mode", ["misaligned", "coopt", "estimated"])
 def test_each_reward_mode_on_a_constructed_transition(mode):
-    env = HumanInTheLoop(gym.wrappers.TimeLimit(ConstructedTransition(preference="setting1"), 200), "still", mode)
+    env = HumanInTheLoop(ConstructedTransition(preference="setting1"), "still", mode, episode_steps=200)
     env.reset(seed=0)
     w_true = np.array([0.25, 0.01, 0.5, 10.0, 10.0])
     phi = ConstructedTransition.FEATURES.astype(np.float64)
@@ -106,7 +115,8 @@ def test_preference_estimate_is_validated_and_reaches_workers_through_env_method
     for reward, info in zip(rewards, infos):
         assert reward == pytest.approx(info["task_reward"] + info["preference_features"][3], rel=1e-5)
     env = fake(reward_mode="estimated")
-    for weights, gate, message in [([1.0] * 4, 1.0, "5 weights"), ([np.nan] * 5, 1.0, "finite"), ([1.0] * 5, 1.5, r"\[0, 1\]")]:
+    bad = [([1.0] * 4, 1.0, "5 weights"), ([np.nan] * 5, 1.0, "finite"), ([1.0] * 5, 1.5, r"\[0, 1\]")]
+    for weights, gate, message in bad:
         with pytest.raises(ValueError, match=message):
             env.set_preference_estimate(weights, gate)
     with pytest.raises(ValueError, match="reward_mode='estimated'"):
@@ -209,25 +219,28 @@ class RecordSteps(BaseCallback):
         return True
 
 
-def co_train(vec_env_cls, seed: int = 3, steps: int = 300, **callback_kwargs):
-    venv = make_vec_env(make_fake, n_envs=2, seed=seed, vec_env_cls=vec_env_cls)
+def co_train(vec_env_cls, seed: int = 3, steps: int = 300, factory=make_fake, **callback_kwargs):
+    venv = make_vec_env(factory, n_envs=2, seed=seed, vec_env_cls=vec_env_cls)
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=seed)
     record, human = RecordSteps(), HumanCoTraining(**callback_kwargs)
     model.learn(steps, callback=[human, record])
     return model, human, record
 
 
-def test_subproc_run_equals_dummy_run_step_for_step():
-    dummy = co_train(DummyVecEnv, n_steps=100)
-    subproc = co_train(SubprocVecEnv, n_steps=100)
-    subproc[0].get_env().close()
+@pytest.mark.parametrize("factory, steps", [(make_fake, 300), (make_feeding, 256)])
+def test_subproc_run_equals_dummy_run_step_for_step(factory, steps):
+    dummy = co_train(DummyVecEnv, steps=steps, factory=factory, n_steps=100)
+    subproc = co_train(SubprocVecEnv, steps=steps, factory=factory, n_steps=100)
+    for run in (dummy, subproc):
+        run[0].get_env().close()
     for a, b in zip(dummy[2].rewards, subproc[2].rewards, strict=True):
         np.testing.assert_array_equal(a, b)
     for a, b in zip(dummy[2].observations, subproc[2].observations, strict=True):
         np.testing.assert_array_equal(a, b)
     assert dummy[1].human_model._n_updates == subproc[1].human_model._n_updates > 0
-    for (name, a), b in zip(dummy[1].human_model.policy.state_dict().items(), subproc[1].human_model.policy.state_dict().values()):
-        assert th.equal(a, b), name
+    subproc_parameters = subproc[1].human_model.policy.state_dict()
+    for name, tensor in dummy[1].human_model.policy.state_dict().items():
+        assert th.equal(tensor, subproc_parameters[name]), name
 
 
 def test_buffer_holds_what_the_workers_acted_on_and_bootstraps_truncations():
@@ -271,9 +284,9 @@ def test_human_learner_saves_resumes_and_serves_as_a_frozen_human(tmp_path):
     assert path.is_file()
     saved = {k: v.clone() for k, v in first.human_model.policy.state_dict().items()}
     venv = make_vec_env(make_fake, n_envs=2, seed=5)
-    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=5)
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=5)
     resumed = HumanCoTraining(load_path=path)
-    model.learn(64, callback=resumed)  # 32 steps per env: no update yet
+    model.learn(32, callback=resumed)  # 16 steps per env: no update yet
     assert resumed.human_model.n_steps == 64 and resumed.human_model._n_updates == first.human_model._n_updates
     for name, tensor in resumed.human_model.policy.state_dict().items():
         assert th.equal(tensor, saved[name]), name
@@ -287,11 +300,11 @@ def test_human_learner_saves_resumes_and_serves_as_a_frozen_human(tmp_path):
 @pytest.mark.parametrize("algo", [PPO, TD3])
 def test_robot_algorithms_train_with_a_co_trained_human_on_the_real_env(algo):
     env = HumanInTheLoop(gym.make("humanaware/FeedingSawyer-v0", preference="setting1"), human="co-trained")
-    kwargs = {"n_steps": 64, "batch_size": 32, "n_epochs": 1} if algo is PPO else {"learning_starts": 64, "train_freq": 16}
+    kwargs = {"n_steps": 64, "batch_size": 32, "n_epochs": 1} if algo is PPO else {"learning_starts": 64, "buffer_size": 1000}
     model = algo("MlpPolicy", env, seed=0, **kwargs)
     human = HumanCoTraining(n_steps=64)
-    model.learn(160, callback=human)
-    assert human.human_model._n_updates > 0 and human.human_model.num_timesteps == 160
+    model.learn(128, callback=human)
+    assert human.human_model._n_updates > 0 and human.human_model.num_timesteps == 128
     env.close()
 
 

@@ -13,6 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
@@ -265,7 +266,7 @@ def test_buffer_holds_what_the_workers_acted_on_and_bootstraps_truncations():
 def test_workers_get_the_new_parameters_and_the_robot_logger_gets_human_scalars(tmp_path):
     venv = make_vec_env(make_fake, n_envs=2, seed=0)
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0)
-    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.set_logger(configure(str(tmp_path), ["csv", "tensorboard"]))
     human = HumanCoTraining(n_steps=100)
     model.learn(512, callback=human)
     learner = human.human_model.policy.state_dict()
@@ -274,8 +275,11 @@ def test_workers_get_the_new_parameters_and_the_robot_logger_gets_human_scalars(
             assert th.equal(tensor, learner[name]), name
     with open(tmp_path / "progress.csv") as f:
         columns = next(csv.reader(f))
+    events = EventAccumulator(str(tmp_path))
+    events.Reload()
     for key in ("human/ep_rew_mean", "human/timesteps", "human/policy_gradient_loss", "human/approx_kl", "human/std"):
         assert key in columns
+        assert key in events.Tags()["scalars"]  # the same scalars reach TensorBoard
 
 
 def test_human_learner_saves_resumes_and_serves_as_a_frozen_human(tmp_path):

@@ -78,14 +78,9 @@ class PhysicsWorld:
                 p.applyExternalForce(body, link, force, com, p.WORLD_FRAME, physicsClientId=c)
         p.stepSimulation(physicsClientId=c)
 
-    def normal_force(self, body_a: int, body_b: int, link_a: int | None = None, link_b: int | None = None) -> float:
-        """Sum of contact normal forces between two bodies (optionally two links)."""
-        kwargs = {}
-        if link_a is not None:
-            kwargs["linkIndexA"] = link_a
-        if link_b is not None:
-            kwargs["linkIndexB"] = link_b
-        points = p.getContactPoints(body_a, body_b, physicsClientId=self.client, **kwargs)
+    def normal_force(self, body_a: int, body_b: int) -> float:
+        """Sum of contact normal forces between two bodies."""
+        points = p.getContactPoints(body_a, body_b, physicsClientId=self.client)
         return float(sum(pt[9] for pt in points))
 
     def close(self) -> None:

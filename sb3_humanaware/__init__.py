@@ -16,7 +16,13 @@ from sb3_humanaware.human import (
     StillHuman,
     make_human,
 )
+from sb3_humanaware.anticipation import MotionPredictor, make_predictor
+from sb3_humanaware.callbacks import AnticipationTraining, EpisodeMetrics, UtilityInference
+from sb3_humanaware.features import AnticipationExtractor
 from sb3_humanaware.layout import TASK_JOINTS, ObservationLayout, TaskJoints, task_joints
+from sb3_humanaware.policies import HumanAwareActorCriticPolicy
+from sb3_humanaware.ppo import HumanAwarePPO
+from sb3_humanaware.utility import PreferencePosterior, SamplerSettings
 from sb3_humanaware.wrappers import (
     EPISODE_METRIC_KEYS,
     REWARD_MODES,
@@ -35,20 +41,30 @@ __all__ = [
     "HUMAN_ROLLOUT_STEPS",
     "REWARD_MODES",
     "TASK_JOINTS",
+    "AnticipationExtractor",
+    "AnticipationTraining",
     "CoTrainedHuman",
+    "EpisodeMetrics",
     "FrozenHuman",
     "HumanActorCriticPolicy",
+    "HumanAwareActorCriticPolicy",
+    "HumanAwarePPO",
     "HumanCoTraining",
     "HumanInTheLoop",
     "HumanPolicy",
     "HumanTransition",
+    "MotionPredictor",
     "ObservationLayout",
+    "PreferencePosterior",
+    "SamplerSettings",
     "ScriptedHuman",
     "StillHuman",
     "TaskJoints",
+    "UtilityInference",
     "__version__",
     "check_preference_estimate",
     "episode_metric_keys",
     "make_human",
+    "make_predictor",
     "task_joints",
 ]

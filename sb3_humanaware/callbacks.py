@@ -26,6 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from sb3_humanaware.anticipation import fit_predictor, make_windows
 from sb3_humanaware.human import HumanTransition
 
 #: Transitions per human update, over all envs (the method's 4000-step epochs).
@@ -86,6 +87,8 @@ class HumanCoTraining(BaseCallback):
         RNG is left as it was.
     :param load_path: a human learner zip to resume from.
     :param save_path: where to save the learner.
+    :param human_model: an already built learner to train (HumanAwarePPO passes the one it owns and saves);
+        default: build one from the training envs' spaces.
     :param sync_envs: more VecEnvs whose co-trained human should act with the learner's parameters.
     :param verbose: SB3 verbosity.
     """
@@ -98,6 +101,7 @@ class HumanCoTraining(BaseCallback):
         seed: int | None = None,
         load_path: str | Path | None = None,
         save_path: str | Path | None = None,
+        human_model: PPO | None = None,
         sync_envs: Sequence[VecEnv] = (),
         verbose: int = 0,
     ) -> None:
@@ -109,7 +113,7 @@ class HumanCoTraining(BaseCallback):
         self.load_path = Path(load_path) if load_path is not None else None
         self.save_path = Path(save_path) if save_path is not None else None
         self.sync_envs = tuple(sync_envs)
-        self.human_model: PPO | None = None
+        self.human_model = human_model
         self.episode_rewards: deque[float] = deque(maxlen=100)
 
     # ----------------------------------------------------------------- hooks
@@ -223,3 +227,141 @@ class HumanCoTraining(BaseCallback):
         parameters = {name: tensor.detach().cpu().numpy() for name, tensor in self.human_model.policy.state_dict().items()}
         for env in (self.training_env, *self.sync_envs):
             env.env_method("set_human_parameters", parameters)
+
+
+def _rollout_index(model: Any) -> int:
+    """How many rollouts the model has collected (1 after the first), from its saved step counter."""
+    return model.num_timesteps // (model.n_steps * model.n_envs)
+
+
+class EpisodeMetrics(BaseCallback):
+    """Log the paper's per-episode metrics of the training episodes (means per log interval).
+
+    Reads the ``episode_*`` keys that :class:`~sb3_humanaware.wrappers.HumanInTheLoop` puts into the
+    last step's ``info`` and records ``metrics/human_reward``, ``metrics/task_reward``,
+    ``metrics/penalty_<feature>`` (weighted with the person's true weights) and ``metrics/success``.
+    """
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            for key, value in info.items():
+                if key.startswith("episode_") and isinstance(value, float):
+                    self.logger.record_mean("metrics/" + key.removeprefix("episode_"), value)
+        return True
+
+
+class AnticipationTraining(BaseCallback):
+    """Retrain HumanAwarePPO's motion predictor on windows cut from the recent rollouts.
+
+    At each rollout's end it cuts windows (:func:`~sb3_humanaware.anticipation.make_windows`, stride 2)
+    from the rollout buffer's observations and keeps those of the last ``model.anticipation_interval``
+    rollouts (at most ``model.anticipation_windows``, the latest). The predictor trains after the first
+    rollout and then every ``anticipation_interval`` rollouts, at the start of the next rollout — i.e.
+    after PPO's ``train()``, so the observations PPO trains on are featurised by the same predictor that
+    acted on them. Logs ``anticipation/train_loss``, ``anticipation/val_mse`` (held-out, rad²),
+    ``anticipation/val_mse_constant_velocity`` (the baseline on the same windows) and
+    ``anticipation/val_mse_h<5|8|10>``.
+    """
+
+    def __init__(self, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.windows: deque[tuple[np.ndarray, np.ndarray]] = deque()
+        self.pending = False
+        self.last_report: Any = None
+
+    def _init_callback(self) -> None:
+        self.windows = deque(maxlen=self.model.anticipation_interval)
+        self.generator = th.Generator().manual_seed(int(self.model.seed or 0))
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        extractor = self.model.policy.features_extractor
+        observations = self.model.rollout_buffer.observations
+        self.windows.append(make_windows(observations, extractor.layout, extractor.episode_steps, stride=2))
+        self.pending = (_rollout_index(self.model) - 1) % self.model.anticipation_interval == 0
+
+    def _on_rollout_start(self) -> None:
+        if self.pending:
+            self._fit()
+
+    def _on_training_end(self) -> None:
+        if self.pending:
+            self._fit()
+
+    def _fit(self) -> None:
+        self.pending = False
+        windows = np.concatenate([w for w, _ in self.windows])[-self.model.anticipation_windows:]
+        labels = np.concatenate([y for _, y in self.windows])[-self.model.anticipation_windows:]
+        if len(windows) < 2:
+            return
+        report = fit_predictor(
+            self.model.anticipation_model, self.model.anticipation_optimizer, windows, labels,
+            epochs=self.model.anticipation_epochs, batch_size=self.model.anticipation_batch_size, generator=self.generator,
+        )
+        self.last_report = report
+        self.logger.record("anticipation/train_loss", report.train_loss)
+        self.logger.record("anticipation/val_mse", report.val_mse)
+        self.logger.record("anticipation/val_mse_constant_velocity", report.val_mse_constant_velocity)
+        for horizon, mse in report.val_mse_by_horizon.items():
+            self.logger.record(f"anticipation/val_mse_h{horizon}", mse)
+        self.logger.record("anticipation/windows", report.n_train + report.n_val)
+
+
+class UtilityInference(BaseCallback):
+    """Infer the person's preference weights from the training episodes and set the robot's estimated reward.
+
+    Per step it sums each env's raw ``info["preference_features"]`` into the episode's Φ; at each
+    rollout's end, every ``model.utility_interval`` rollouts, it updates ``model.utility`` (a
+    :class:`~sb3_humanaware.utility.PreferencePosterior`) with the episodes finished since the last
+    update. After every rollout it sends the training envs ``set_preference_estimate(w, gate)``:
+    ``w = model.preference_scale · ŵ / s`` and the success gate = the success rate of the last
+    ``model.success_gate_episodes`` training episodes (an expected value, no coin flip; 0 turns the term off).
+
+    Logs ``utility/w_<feature>`` (ŵ as unit raw-feature weights), ``utility/gate``, ``utility/acceptance``,
+    ``utility/spread``, ``utility/seconds`` and, for evaluation only, ``utility/cos_true`` = cos(ŵ, w_true) with
+    the true weights read from the envs (they never enter the posterior).
+    """
+
+    def __init__(self, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.running: np.ndarray | None = None
+
+    def _init_callback(self) -> None:
+        self.running = np.zeros((self.training_env.num_envs, self.model.utility.n_features))
+        self.true_weights = np.asarray(self.training_env.env_method("true_preference_weights", indices=[0])[0])
+
+    def _on_step(self) -> bool:
+        assert self.running is not None
+        model = self.model
+        for i, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"])):
+            self.running[i] += info["preference_features"]
+            if done:
+                model.utility_episodes.append(self.running[i].tolist())
+                self.running[i] = 0.0
+                model.recent_successes.append(float(info["success"]))
+                del model.recent_successes[: -model.success_gate_episodes]
+        return True
+
+    def _on_rollout_end(self) -> None:
+        utility = self.model.utility
+        episodes = self.model.utility_episodes
+        if _rollout_index(self.model) % self.model.utility_interval == 0 and len(episodes) >= 2:
+            report = utility.update(np.asarray(episodes))
+            episodes.clear()
+            if report is not None:
+                self.logger.record("utility/acceptance", report.acceptance)
+                self.logger.record("utility/spread", report.spread)
+                self.logger.record("utility/seconds", report.seconds)
+        gate = float(np.mean(self.model.recent_successes)) if self.model.recent_successes else 0.0
+        self.training_env.env_method("set_preference_estimate", utility.reward_weights(self.model.preference_scale), gate)
+        self.model.success_gate = gate
+        self.logger.record("utility/gate", gate)
+        if utility.has_estimate:
+            estimate = utility.raw_direction()
+            for name, value in zip(self.model.preference_feature_names, estimate):
+                self.logger.record(f"utility/w_{name}", float(value))
+            norm = np.linalg.norm(self.true_weights)
+            if norm > 0:
+                self.logger.record("utility/cos_true", float(estimate @ self.true_weights / norm))

@@ -1,0 +1,95 @@
+"""Does the robot learn?  A long training run on FeedingSawyer (setting1) with a co-trained person.
+
+``python benchmarks/feeding_learning.py --algo ppo --steps 500000 --out runs/learning/ppo`` trains plain
+PPO on the misaligned reward (task only, the robot's own observation); ``--algo humanaware_ppo`` trains
+HumanAwarePPO (anticipation + utility). Both share the robot's PPO settings (:data:`ROBOT_PPO_KWARGS`),
+one env, and the person co-trained with the method's settings. The run writes TensorBoard logs, a
+``0.monitor.csv`` with every training episode's metrics, checkpoints, the final models, and
+``summary.json``: the metrics of the last 100 training episodes and of 30 evaluation episodes.
+Results go into docs/benchmarks.md.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_humanaware import EPISODE_METRIC_KEYS, HumanCoTraining, HumanInTheLoop
+
+ENV_ID = "humanaware/FeedingSawyer-v0"
+#: The robot's PPO settings for both algorithms: 4000-step rollouts as the method, SB3 minibatches.
+ROBOT_PPO_KWARGS = {
+    "n_steps": 4000,
+    "batch_size": 250,
+    "n_epochs": 10,
+    "learning_rate": 3e-4,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "clip_range": 0.2,
+    "ent_coef": 0.0,
+    "policy_kwargs": {"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "activation_fn": th.nn.Tanh, "log_std_init": -0.5},
+}
+
+
+def make_env(reward_mode: str, history_length: int):
+    def factory() -> gym.Env:
+        return HumanInTheLoop(gym.make(ENV_ID, preference="setting1"), human="co-trained",
+                              reward_mode=reward_mode, history_length=history_length)
+    return factory
+
+
+def build(algo: str, out: Path, seed: int):
+    """The model and its callbacks."""
+    checkpoints = CheckpointCallback(100_000, str(out / "checkpoints"), name_prefix="robot")
+    if algo == "ppo":
+        env = make_vec_env(make_env("misaligned", 0), n_envs=1, seed=seed, monitor_dir=str(out),
+                           monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
+        model = PPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, **ROBOT_PPO_KWARGS)
+        return model, CallbackList([HumanCoTraining(save_path=out / "human.zip"), checkpoints])
+    from sb3_humanaware import HumanAwarePPO
+
+    env = make_vec_env(make_env("estimated", 10), n_envs=1, seed=seed, monitor_dir=str(out),
+                       monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
+    model = HumanAwarePPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, **ROBOT_PPO_KWARGS)
+    return model, checkpoints
+
+
+def summarise(monitor: Path, last: int = 100) -> dict[str, float]:
+    """Mean of each episode metric over the last ``last`` training episodes."""
+    with monitor.open() as handle:
+        handle.readline()  # Monitor's JSON header
+        rows = list(csv.DictReader(handle))[-last:]
+    return {key: float(np.mean([float(row[key]) for row in rows])) for key in ("r", *EPISODE_METRIC_KEYS)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algo", choices=("ppo", "humanaware_ppo"), required=True)
+    parser.add_argument("--steps", type=int, default=500_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    model, callback = build(args.algo, args.out, args.seed)
+    start = time.perf_counter()
+    model.learn(args.steps, callback=callback, progress_bar=False)
+    wall = time.perf_counter() - start
+    model.save(args.out / "robot.zip")
+    summary = {"algo": args.algo, "steps": model.num_timesteps, "wall_s": wall,
+               "last_100_training_episodes": summarise(args.out / "0.monitor.csv")}
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,311 @@
+"""HumanAwarePPO: PPO with an anticipation module and a utility module (Qin et al., RA-L 2025), done soundly.
+
+Per rollout (4000 steps by default), on top of SB3's PPO loop::
+
+    HumanInTheLoop env (person acts inside; reward = task + gate·ŵ·φ)  ─ obs: robot | joint history | step
+      └─ policy: AnticipationExtractor ─ [robot obs | predictor(history) at the foresight] ─ MLP actor/critic
+    callbacks, added by learn():
+      EpisodeMetrics        metrics/* from the episodes' info
+      HumanCoTraining       the person's PPO learner (owned and saved by the model)
+      AnticipationTraining  rollout end: cut windows; after PPO's train(), every anticipation_interval rollouts:
+                            refit the predictor (labels = later observations, never PPO's input)
+      UtilityInference      every utility_interval rollouts: posterior update from the episodes' Φ;
+                            every rollout: set_preference_estimate(scale·ŵ/s, gate = recent success rate)
+
+Everything ``predict()`` needs is in the policy (the extractor holds the predictor) and the env wrapper
+(the history), so ``EvalCallback``, ``evaluate_policy`` and rl-zoo's ``enjoy`` work unchanged.
+"""
+from __future__ import annotations
+
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+from sb3_humanaware.anticipation import PREDICTORS, check_foresight, make_predictor
+from sb3_humanaware.callbacks import (
+    HUMAN_PPO_KWARGS,
+    HUMAN_ROLLOUT_STEPS,
+    AnticipationTraining,
+    EpisodeMetrics,
+    HumanCoTraining,
+    UtilityInference,
+    _placeholder_env,
+)
+from sb3_humanaware.policies import HumanAwareActorCriticPolicy
+from sb3_humanaware.utility import PreferencePosterior
+from sb3_humanaware.wrappers import EPISODE_METRIC_KEYS, HumanInTheLoop
+
+SelfHumanAwarePPO = TypeVar("SelfHumanAwarePPO", bound="HumanAwarePPO")
+
+#: The robot policy's network (method.md §3): separate 64-64 tanh actor and critic, log-std starting at -0.5.
+ROBOT_POLICY_KWARGS: dict[str, Any] = {
+    "net_arch": {"pi": [64, 64], "vf": [64, 64]},
+    "activation_fn": th.nn.Tanh,
+    "log_std_init": -0.5,
+}
+
+
+class HumanAwarePPO(PPO):
+    """Human-aware PPO: PPO whose robot anticipates the person's motion and infers the person's preferences.
+
+    Based on SB3's PPO; the method of Qin et al., "Learning Human-Aware Robot Policies for Adaptive
+    Assistance" (RA-L 2025, arXiv 2412.11913), with the fixes of method.md §7 (no true weights on the robot
+    side, the contrastive demonstration likelihood, consistent predictor windows, mixture merging).
+
+    :param policy: ``"MlpPolicy"`` (:class:`HumanAwareActorCriticPolicy`) or a policy class.
+    :param env: an env id (e.g. ``"humanaware/FeedingSawyer-v0"``; made with ``env_kwargs``, ``n_envs`` copies,
+        a co-trained person), a two-agent env (wrapped in ``HumanInTheLoop`` with ``human``), a
+        ``HumanInTheLoop`` env, or a VecEnv of them. None only when loading.
+    :param anticipation: feed the predicted human joints to the policy (False: the robot observation alone).
+    :param utility: add the estimated preference reward (needs ``reward_mode="estimated"`` in the wrapper).
+    :param foresight: ``"dynamic"`` (the paper's 10/8/5 frames ahead), a fixed number of frames 1 … 10, or 0
+        (append the current true human joints, no prediction: an ablation).
+    :param predictor: ``"mlp"`` or ``"transformer"`` (:mod:`sb3_humanaware.anticipation`).
+    :param predictor_kwargs: sizes of the predictor (e.g. the paper's transformer:
+        ``dict(d_model=256, n_heads=8, d_ff=1024, n_layers=3)``).
+    :param anticipation_interval: e_k, rollouts between predictor trainings (the first after rollout 1).
+    :param anticipation_epochs: passes over the windows per training.
+    :param anticipation_learning_rate: the predictor's Adam learning rate.
+    :param anticipation_batch_size: windows per predictor minibatch.
+    :param anticipation_windows: at most this many (the latest) windows per training.
+    :param utility_interval: rollouts between posterior updates (the first batch sets scales and archive).
+    :param merge_ratio: γ, the weight of the previous belief when merging (0, 0.1, 0.3, 0.5, …).
+    :param rationality: β of the Boltzmann-rational person in the likelihood.
+    :param preference_scale: c in the estimated reward gate · c · (ŵ/s)·φ_t.
+    :param success_gate_episodes: the gate is the success rate of this many latest training episodes.
+    :param archive_size: earlier episodes kept as the likelihood's alternatives.
+    :param n_envs: envs to make when ``env`` is an id.
+    :param env_kwargs: keyword arguments of ``gym.make`` when ``env`` is an id (e.g. ``preference="setting1"``).
+    :param human: the person when HumanAwarePPO wraps the env itself (``"co-trained"``, ``"frozen:<path>"``, …).
+    The remaining parameters are PPO's (defaults: method.md §3 with SB3 minibatches).
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": HumanAwareActorCriticPolicy}
+    policy: HumanAwareActorCriticPolicy
+
+    def __init__(
+        self,
+        policy: str | type[HumanAwareActorCriticPolicy],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule = 3e-4,
+        n_steps: int = 4000,
+        batch_size: int = 250,
+        n_epochs: int = 10,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: float | Schedule = 0.2,
+        clip_range_vf: None | float | Schedule = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.0,
+        vf_coef: float = 0.5,
+        max_grad_norm: float = 0.5,
+        target_kl: float | None = None,
+        anticipation: bool = True,
+        utility: bool = True,
+        foresight: str | int = "dynamic",
+        predictor: str = "mlp",
+        predictor_kwargs: dict[str, Any] | None = None,
+        anticipation_interval: int = 5,
+        anticipation_epochs: int = 20,
+        anticipation_learning_rate: float = 1e-3,
+        anticipation_batch_size: int = 256,
+        anticipation_windows: int = 10_000,
+        utility_interval: int = 5,
+        merge_ratio: float = 0.3,
+        rationality: float = 1.0,
+        preference_scale: float = 10.0,
+        success_gate_episodes: int = 20,
+        archive_size: int = 300,
+        n_envs: int = 1,
+        env_kwargs: dict[str, Any] | None = None,
+        human: str = "co-trained",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "cpu",
+        _init_setup_model: bool = True,
+    ) -> None:
+        self.foresight = check_foresight(foresight)
+        if predictor not in PREDICTORS:
+            raise ValueError(f"unknown predictor {predictor!r}; valid: {list(PREDICTORS)}")
+        for name, value in (("anticipation_interval", anticipation_interval), ("utility_interval", utility_interval),
+                            ("success_gate_episodes", success_gate_episodes), ("n_envs", n_envs)):
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if preference_scale < 0:
+            raise ValueError(f"preference_scale must be >= 0, got {preference_scale}")
+        self.anticipation, self.utility_enabled = anticipation, utility
+        reward_mode = "estimated" if utility else "misaligned"
+        env = _human_in_the_loop_env(env, n_envs, env_kwargs or {}, human, reward_mode, seed)
+        super().__init__(
+            policy, env, learning_rate=learning_rate, n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs,
+            gamma=gamma, gae_lambda=gae_lambda, clip_range=clip_range, clip_range_vf=clip_range_vf,
+            normalize_advantage=normalize_advantage, ent_coef=ent_coef, vf_coef=vf_coef, max_grad_norm=max_grad_norm,
+            target_kl=target_kl, stats_window_size=stats_window_size, tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs, verbose=verbose, seed=seed, device=device, _init_setup_model=False,
+        )
+        self.predictor, self.predictor_kwargs = predictor, dict(predictor_kwargs or {})
+        self.anticipation_interval, self.anticipation_epochs = anticipation_interval, anticipation_epochs
+        self.anticipation_learning_rate, self.anticipation_batch_size = anticipation_learning_rate, anticipation_batch_size
+        self.anticipation_windows = anticipation_windows
+        self.utility_interval, self.merge_ratio, self.rationality = utility_interval, merge_ratio, rationality
+        self.preference_scale, self.success_gate_episodes = preference_scale, success_gate_episodes
+        self.archive_size = archive_size
+        self.utility_episodes: list[list[float]] = []
+        self.recent_successes: list[float] = []
+        self.success_gate = 0.0
+        self.human_timesteps = 0
+        if self.env is not None and _init_setup_model:  # (load() restores these from the file instead)
+            self._read_env(self.env, reward_mode)
+        if _init_setup_model:
+            self._setup_model()
+
+    # ----------------------------------------------------------------- set-up
+    def _read_env(self, env: VecEnv, reward_mode: str) -> None:
+        """Take the observation layout, feature names and the person's learner spec from the envs."""
+        if not env.has_attr("layout"):
+            raise ValueError("HumanAwarePPO needs envs wrapped in HumanInTheLoop (or an env id / a two-agent env)")
+        layout = env.get_attr("layout", indices=[0])[0]
+        if self.anticipation and not layout.has_history:
+            raise ValueError("anticipation needs HumanInTheLoop(..., history_length >= 2); this env has no joint history")
+        modes = set(env.get_attr("reward_mode"))
+        if modes != {reward_mode}:
+            raise ValueError(
+                f"HumanAwarePPO(utility={self.utility_enabled}) needs HumanInTheLoop(reward_mode={reward_mode!r}), "
+                f"got {sorted(modes)}"
+            )
+        extractor_kwargs = {
+            "robot_obs_size": layout.robot_obs_size, "n_robot_joints": layout.n_robot_joints,
+            "n_human_joints": layout.n_human_joints, "history_length": layout.history_length,
+            "episode_steps": int(env.get_attr("episode_steps", indices=[0])[0] or 1),
+            "anticipation": self.anticipation, "foresight": self.foresight,
+        }
+        self.policy_kwargs = {**ROBOT_POLICY_KWARGS, **self.policy_kwargs}
+        self.policy_kwargs["features_extractor_kwargs"] = {
+            **extractor_kwargs, **self.policy_kwargs.get("features_extractor_kwargs", {})
+        }
+        self.preference_feature_names = tuple(env.get_attr("feature_names", indices=[0])[0])
+        self.human_spec = env.env_method("human_learner_spec", indices=[0])[0]
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if not isinstance(self.policy, HumanAwareActorCriticPolicy):
+            raise ValueError(f"HumanAwarePPO needs a HumanAwareActorCriticPolicy, got {type(self.policy).__name__}")
+        layout = self.policy.features_extractor.layout
+        if self.anticipation:
+            self.anticipation_model = make_predictor(layout, self.predictor, **self.predictor_kwargs).to(self.device)
+            self.anticipation_model.eval()
+            self.anticipation_optimizer = th.optim.Adam(self.anticipation_model.parameters(), lr=self.anticipation_learning_rate)
+            self.policy.attach_predictor(self.anticipation_model)
+        self.utility = PreferencePosterior(
+            len(self.preference_feature_names), rationality=self.rationality, merge_ratio=self.merge_ratio,
+            archive_size=self.archive_size, seed=self.seed,
+        )
+        self.human_learner: PPO | None = None
+        if self.human_spec is not None:
+            placeholder = _placeholder_env(self.human_spec, self.n_envs)
+            n_steps = max(HUMAN_ROLLOUT_STEPS // self.n_envs, 1)
+            with th.random.fork_rng(devices=[]):
+                if self.seed is not None:
+                    th.manual_seed(self.seed + 1)
+                self.human_learner = PPO(
+                    self.human_spec["policy_class"], placeholder, n_steps=n_steps, batch_size=n_steps * self.n_envs,
+                    policy_kwargs=self.human_spec["policy_kwargs"], device="cpu", **HUMAN_PPO_KWARGS,
+                )
+            self.human_learner.num_timesteps = self.human_timesteps
+            self.human_learner.set_logger(Logger(folder=None, output_formats=[]))
+
+    @property
+    def anticipation_module(self):
+        """The motion predictor (None with ``anticipation=False``)."""
+        return getattr(self, "anticipation_model", None)
+
+    # ----------------------------------------------------------------- training
+    def learn(
+        self: SelfHumanAwarePPO,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "HumanAwarePPO",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfHumanAwarePPO:
+        return super().learn(total_timesteps, self._callbacks(callback), log_interval, tb_log_name,
+                             reset_num_timesteps, progress_bar)
+
+    def _callbacks(self, callback: MaybeCallback) -> CallbackList:
+        """The method's callbacks first, then the user's."""
+        user: list[BaseCallback] = []
+        if isinstance(callback, list):
+            user = list(callback)
+        elif callable(callback) and not isinstance(callback, BaseCallback):
+            user = [ConvertCallback(callback)]
+        elif callback is not None:
+            user = [callback]
+        if any(isinstance(c, HumanCoTraining) for c in _flatten(user)):
+            raise ValueError("HumanAwarePPO co-trains the person itself: do not pass a HumanCoTraining callback")
+        ours: list[BaseCallback] = [EpisodeMetrics()]
+        if self.human_learner is not None:
+            ours.append(HumanCoTraining(human_model=self.human_learner))
+        if self.anticipation:
+            ours.append(AnticipationTraining())
+        if self.utility_enabled:
+            ours.append(UtilityInference())
+        return CallbackList(ours + user)
+
+    # ----------------------------------------------------------------- persistence
+    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        if self.human_learner is not None:
+            self.human_timesteps = self.human_learner.num_timesteps
+        super().save(path, exclude, include)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "anticipation_model", "anticipation_optimizer", "utility", "human_learner"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, variables = super()._get_torch_save_params()
+        if self.anticipation:
+            state_dicts += ["anticipation_model", "anticipation_optimizer"]
+        state_dicts.append("utility")
+        if self.human_learner is not None:
+            state_dicts += ["human_learner.policy", "human_learner.policy.optimizer"]
+        return state_dicts, variables
+
+
+def _flatten(callbacks: list[BaseCallback]) -> list[BaseCallback]:
+    flat: list[BaseCallback] = []
+    for callback in callbacks:
+        flat.extend(_flatten(callback.callbacks) if isinstance(callback, CallbackList) else [callback])
+    return flat
+
+
+def _is_two_agent(env: gym.Env) -> bool:
+    return isinstance(env.observation_space, spaces.Dict) and set(env.observation_space.spaces) == {"robot", "human"}
+
+
+def _human_in_the_loop_env(
+    env: GymEnv | str | None, n_envs: int, env_kwargs: dict[str, Any], human: str, reward_mode: str, seed: int | None
+) -> GymEnv | None:
+    """Make or wrap the env so that it is (a VecEnv of) HumanInTheLoop; leave wrapped envs alone."""
+    if isinstance(env, str):
+        def factory() -> gym.Env:
+            return HumanInTheLoop(gym.make(env, **env_kwargs), human=human, reward_mode=reward_mode)
+        return make_vec_env(factory, n_envs=n_envs, seed=seed, monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
+    if isinstance(env, gym.Env) and _is_two_agent(env):
+        wrapped = Monitor(HumanInTheLoop(env, human=human, reward_mode=reward_mode), info_keywords=EPISODE_METRIC_KEYS)
+        return DummyVecEnv([lambda: wrapped])
+    return env
+
+

@@ -1,0 +1,278 @@
+"""The utility module: a posterior over the person's preference weights, inferred from episodes alone.
+
+**Data.** One feature vector per episode, Φ(ξ) = Σ_t φ_t (the five raw per-step preference features
+of ``info["preference_features"]``, all ≤ 0). Each dimension is divided by a scale s_i, the standard
+deviation of Φ_i over the first batch of episodes in which it varies, then frozen: β means the same
+all run long and no feature dominates by its units (Newtons against particle counts).
+
+**Likelihood** (the contrastive DemPref / MaxEnt form, method.md §6.4 b). The person is Boltzmann-rational
+with unknown unit direction u (in scaled units)::
+
+    log p(D | u) = Σ_{ξ ∈ D} [ β·u·Φ̃(ξ) − log Σ_{ξ' ∈ A ∪ {ξ}} exp(β·u·Φ̃(ξ')) ],   Φ̃ = Φ / s
+
+- demonstrations D: the episodes since the last inference (the latest ones);
+- alternatives A: an archive of *earlier* episodes (the last ``archive_size`` before D). Why: the person
+  is a learner improving its own return, task + w·φ; what it does now is what it chose over what it did
+  before, so episodes where the features it cares about got better count as evidence for those
+  features. The contrast cancels the features' constant offsets (all ≤ 0) that make the unnormalised
+  DemPref term favour "the person likes penalties", so no abs() is needed. Known confound: the robot
+  learns at the same time and moves the features too; the estimate reflects both (method.md §6.1 item 5).
+
+**Prior and sampler.** Uniform on the unit sphere; Metropolis–Hastings in NumPy with several vectorised
+chains, a Gaussian step renormalised onto the sphere (symmetric), the step size tuned during burn-in
+towards 30 % acceptance, then thinning. ŵ = the normalised mean of the samples.
+
+**Progressive merging** with merge ratio γ (the weight on the previous belief): the new sample set is a
+*mixture* — round(γ·N) samples drawn without replacement from the previous merged set and the rest from
+the new posterior — i.e. p_k = γ·p_{k−1} + (1−γ)·q_k. γ = 0 keeps only the latest posterior. (The authors'
+code averaged samples row by row with α on the *new* samples; its α corresponds to 1 − γ here, but a
+row-wise average is not a mixture.)
+
+**Reward.** The robot's estimated preference weights on raw per-step features are
+``scale · u / s`` (:meth:`PreferencePosterior.reward_weights`); the sphere fixes only the direction, so
+``scale`` is a hyperparameter. The true weights never enter this module.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch as th
+
+
+def log_likelihood(directions: np.ndarray, demonstrations: np.ndarray, alternatives: np.ndarray, rationality: float) -> np.ndarray:
+    """Contrastive demonstration log-likelihood of each direction.
+
+    :param directions: ``(C, n)`` candidate unit directions (one per chain).
+    :param demonstrations: ``(D, n)`` scaled episode features Φ̃ of the demonstrations.
+    :param alternatives: ``(A, n)`` scaled episode features of the alternatives.
+    :param rationality: β.
+    :return: ``(C,)`` log-likelihoods.
+    """
+    demo = rationality * demonstrations @ directions.T  # (D, C)
+    alt = rationality * alternatives @ directions.T  # (A, C)
+    alt_max = alt.max(axis=0)
+    log_sum_alt = alt_max + np.log(np.exp(alt - alt_max).sum(axis=0))  # (C,)
+    return (demo - np.logaddexp(log_sum_alt[None, :], demo)).sum(axis=0)
+
+
+def _normalise(vectors: np.ndarray) -> np.ndarray:
+    return vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
+
+
+@dataclass(frozen=True)
+class SamplerSettings:
+    """Metropolis–Hastings on the sphere: ``n_chains`` chains, ``burn_in`` steps, then ``n_samples`` kept in all,
+    every ``thin``-th step; ``proposal_std`` is the initial Gaussian step (tuned during burn-in)."""
+
+    n_samples: int = 2000
+    n_chains: int = 8
+    burn_in: int = 500
+    thin: int = 10
+    proposal_std: float = 0.1
+
+
+def sample_sphere_posterior(
+    demonstrations: np.ndarray,
+    alternatives: np.ndarray,
+    rationality: float,
+    rng: np.random.Generator,
+    settings: SamplerSettings = SamplerSettings(),
+) -> tuple[np.ndarray, float]:
+    """Samples of u on the unit sphere from the contrastive likelihood with a uniform prior.
+
+    :return: ``(n_samples, n)`` unit samples and the post-burn-in acceptance rate.
+    """
+    n = demonstrations.shape[1]
+    chains = _normalise(rng.standard_normal((settings.n_chains, n)))
+    density = log_likelihood(chains, demonstrations, alternatives, rationality)
+    step = np.full((settings.n_chains, 1), settings.proposal_std)
+    per_chain = -(-settings.n_samples // settings.n_chains)
+    kept, accepted, proposed = [], 0, 0
+    for i in range(settings.burn_in + per_chain * settings.thin):
+        proposal = _normalise(chains + step * rng.standard_normal(chains.shape))
+        proposal_density = log_likelihood(proposal, demonstrations, alternatives, rationality)
+        accept = np.log(rng.random(settings.n_chains)) < proposal_density - density
+        chains[accept], density[accept] = proposal[accept], proposal_density[accept]
+        if i < settings.burn_in:
+            step *= np.exp(np.where(accept, 0.7, -0.3)[:, None] * 0.05)  # drifts to ~30 % acceptance
+            continue
+        accepted, proposed = accepted + int(accept.sum()), proposed + settings.n_chains
+        if (i - settings.burn_in) % settings.thin == settings.thin - 1:
+            kept.append(chains.copy())
+    samples = np.concatenate(kept)[: settings.n_samples]
+    return samples, accepted / max(proposed, 1)
+
+
+def merge_samples(previous: np.ndarray | None, new: np.ndarray, merge_ratio: float, rng: np.random.Generator) -> np.ndarray:
+    """Mixture merge: round(γ·N) samples of ``previous`` (without replacement) and the rest from ``new``."""
+    if previous is None or len(previous) == 0 or merge_ratio == 0.0:
+        return new
+    n_old = int(round(merge_ratio * len(new)))
+    old = previous[rng.choice(len(previous), size=min(n_old, len(previous)), replace=False)]
+    fresh = new[rng.choice(len(new), size=len(new) - len(old), replace=False)]
+    return np.concatenate([old, fresh])
+
+
+@dataclass(frozen=True)
+class InferenceReport:
+    """One inference: the new estimate (unit, scaled units), acceptance, spread = 1 − ‖mean of samples‖ (0: certain)."""
+
+    direction: np.ndarray
+    acceptance: float
+    spread: float
+    n_demonstrations: int
+    n_alternatives: int
+    seconds: float
+
+
+class PreferencePosterior:
+    """The posterior over the person's preference direction, updated from batches of episode features.
+
+    :param n_features: number of preference features.
+    :param rationality: β of the Boltzmann-rational person.
+    :param merge_ratio: γ, the weight on the previous belief (0 … 1).
+    :param archive_size: how many earlier episodes serve as alternatives.
+    :param sampler: MCMC settings.
+    :param seed: seed of the sampler's and the merge's random numbers.
+    """
+
+    def __init__(
+        self,
+        n_features: int,
+        rationality: float = 1.0,
+        merge_ratio: float = 0.3,
+        archive_size: int = 300,
+        sampler: SamplerSettings = SamplerSettings(),
+        seed: int | None = None,
+    ) -> None:
+        if not 0.0 <= merge_ratio <= 1.0:
+            raise ValueError(f"merge_ratio must be in [0, 1] (the weight on the previous belief), got {merge_ratio}")
+        if rationality <= 0:
+            raise ValueError(f"rationality must be > 0, got {rationality}")
+        if archive_size < 1:
+            raise ValueError(f"archive_size must be >= 1, got {archive_size}")
+        self.n_features = n_features
+        self.rationality = rationality
+        self.merge_ratio = merge_ratio
+        self.archive_size = archive_size
+        self.sampler = sampler
+        self.rng = np.random.default_rng(seed)
+        self.scales = np.full(n_features, np.nan)
+        self.archive = np.zeros((0, n_features))
+        self.samples = np.zeros((0, n_features))
+        self.n_updates = 0
+
+    @property
+    def has_estimate(self) -> bool:
+        return len(self.samples) > 0
+
+    def direction(self) -> np.ndarray:
+        """ŵ in scaled units: the normalised mean of the samples (zeros before the first inference)."""
+        if not self.has_estimate:
+            return np.zeros(self.n_features)
+        return _normalise(self.samples.mean(axis=0))
+
+    def reward_weights(self, scale: float) -> np.ndarray:
+        """Weights on raw per-step features: ``scale · ŵ / s`` (features without a scale yet get 0)."""
+        return scale * np.nan_to_num(self.direction() / self.scales)
+
+    def raw_direction(self) -> np.ndarray:
+        """The estimate as a unit vector of raw-feature weights (comparable with the true weights' direction)."""
+        weights = self.reward_weights(1.0)
+        norm = np.linalg.norm(weights)
+        return weights / norm if norm > 0 else weights
+
+    def scaled(self, features: np.ndarray) -> np.ndarray:
+        """Φ / s, with 0 for features that have no scale yet."""
+        return np.nan_to_num(features / self.scales)
+
+    def update(self, episode_features: np.ndarray) -> InferenceReport | None:
+        """Infer from the latest episodes (``(D, n)`` raw Φ) against the archive, merge, then archive them.
+
+        :return: the report, or None when there were no alternatives yet (the first batch only sets scales
+            and fills the archive).
+        """
+        features = np.asarray(episode_features, dtype=np.float64)
+        if features.ndim != 2 or features.shape[1] != self.n_features or len(features) == 0:
+            raise ValueError(f"episode features must have shape (episodes > 0, {self.n_features}), got {features.shape}")
+        if not np.all(np.isfinite(features)):
+            raise ValueError("episode features must be finite")
+        spread = features.std(axis=0)
+        unset = np.isnan(self.scales) & (spread > 0)
+        self.scales[unset] = spread[unset]
+        report = None
+        if len(self.archive):
+            start = time.perf_counter()
+            new, acceptance = sample_sphere_posterior(
+                self.scaled(features), self.scaled(self.archive), self.rationality, self.rng, self.sampler
+            )
+            self.samples = merge_samples(self.samples, new, self.merge_ratio, self.rng)
+            self.n_updates += 1
+            report = InferenceReport(
+                self.direction(), acceptance, float(1.0 - np.linalg.norm(self.samples.mean(axis=0))),
+                len(features), len(self.archive), time.perf_counter() - start,
+            )
+        self.archive = np.concatenate([self.archive, features])[-self.archive_size:]
+        return report
+
+    # ----------------------------------------------------------------- persistence (tensors, for SB3's zip)
+    def state_dict(self) -> dict[str, th.Tensor]:
+        """The posterior's state as tensors (samples, scales, archive, counters, the RNG state)."""
+        rng_state = self.rng.bit_generator.state
+        return {
+            "samples": th.as_tensor(self.samples),
+            "scales": th.as_tensor(self.scales),
+            "archive": th.as_tensor(self.archive),
+            "n_updates": th.tensor(self.n_updates),
+            "rng_state": _words(rng_state["state"]["state"]),
+            "rng_inc": _words(rng_state["state"]["inc"]),
+        }
+
+    def load_state_dict(self, state: dict[str, th.Tensor], strict: bool = True) -> None:
+        """Restore :meth:`state_dict` (``strict``: every key must be present)."""
+        missing = {"samples", "scales", "archive", "n_updates", "rng_state", "rng_inc"} - set(state)
+        if strict and missing:
+            raise KeyError(f"preference posterior state lacks {sorted(missing)}")
+        self.samples = state["samples"].double().numpy().copy()
+        self.scales = state["scales"].double().numpy().copy()
+        self.archive = state["archive"].double().numpy().copy()
+        self.n_updates = int(state["n_updates"])
+        bit_state = self.rng.bit_generator.state
+        bit_state["state"] = {"state": _integer(state["rng_state"]), "inc": _integer(state["rng_inc"])}
+        self.rng.bit_generator.state = bit_state
+
+
+def _words(value: int) -> th.Tensor:
+    """A 128-bit integer (the PCG64 state) as four 32-bit words in an int64 tensor."""
+    return th.tensor([(value >> (32 * i)) & 0xFFFFFFFF for i in range(4)], dtype=th.int64)
+
+
+def _integer(words: th.Tensor) -> int:
+    return sum(int(word) << (32 * i) for i, word in enumerate(words.tolist()))
+
+
+def synthetic_demonstrations(
+    true_weights: np.ndarray,
+    scales: np.ndarray,
+    n_demonstrations: int,
+    n_alternatives: int,
+    rationality: float,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Episodes of a Boltzmann-rational person with known raw weights, for testing the inference.
+
+    Candidate episodes have raw features Φ = −s ⊙ |z| (z standard normal, so all ≤ 0 with scale s);
+    the person picks each demonstration from the candidates with probability ∝ exp(β · ŵ·Φ̃), where ŵ is
+    the unit direction of the true weights in scaled units (w ⊙ s).
+
+    :return: (demonstrations ``(D, n)``, alternatives ``(A, n)``), raw features.
+    """
+    candidates = -scales * np.abs(rng.standard_normal((n_alternatives, len(scales))))
+    direction = _normalise(np.asarray(true_weights) * scales)
+    utility = rationality * (candidates / scales) @ direction
+    probability = np.exp(utility - utility.max())
+    probability /= probability.sum()
+    chosen = rng.choice(n_alternatives, size=n_demonstrations, p=probability)
+    return candidates[chosen], candidates

@@ -1,0 +1,156 @@
+"""HumanAwarePPO: drop-in construction, the method's callbacks, privacy, save/load, ablations, SB3 tooling."""
+from __future__ import annotations
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from fake_env import FAKE_ID, make_fake, one_torch_thread  # noqa: F401
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import configure
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from sb3_humanaware import HumanAwarePPO, HumanCoTraining, HumanInTheLoop
+
+SMALL = {"n_steps": 200, "batch_size": 100, "n_epochs": 2, "anticipation_interval": 2, "utility_interval": 2,
+         "anticipation_epochs": 2}
+pytestmark = pytest.mark.filterwarnings("ignore:the co-trained human acts with its untrained")
+
+
+def _vec(human: str = "co-trained", reward_mode: str = "estimated", n_envs: int = 2, seed: int = 0, **env_kwargs):
+    return make_vec_env(make_fake, n_envs=n_envs, seed=seed,
+                        env_kwargs={"human": human, "reward_mode": reward_mode, **env_kwargs})
+
+
+def _progress(model: HumanAwarePPO, tmp_path) -> list[dict[str, str]]:
+    with open(tmp_path / "progress.csv") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_mlp_policy_from_an_id_a_two_agent_env_a_wrapped_env_and_a_vec_env():
+    for env in (FAKE_ID, gym.make(FAKE_ID), HumanInTheLoop(gym.make(FAKE_ID), "co-trained", "estimated"), _vec()):
+        model = HumanAwarePPO("MlpPolicy", env, **SMALL, seed=0)
+        assert model.policy.features_extractor.features_dim == 25 + 4
+        assert model.human_learner is not None
+    model.learn(400)
+    assert model.num_timesteps == 400 and model.human_learner.num_timesteps == 400
+
+
+def test_wrong_envs_and_settings_get_clear_messages():
+    with pytest.raises(ValueError, match="reward_mode='estimated'"):
+        HumanAwarePPO("MlpPolicy", _vec(reward_mode="misaligned"))
+    with pytest.raises(ValueError, match="reward_mode='misaligned'"):
+        HumanAwarePPO("MlpPolicy", _vec(), utility=False)
+    with pytest.raises(ValueError, match="HumanInTheLoop"):
+        HumanAwarePPO("MlpPolicy", make_vec_env("Pendulum-v1"))
+    with pytest.raises(ValueError, match="history"):
+        HumanAwarePPO("MlpPolicy", HumanInTheLoop(gym.make(FAKE_ID), "still", "estimated", history_length=0))
+    for kwargs, message in (({"foresight": "far"}, "foresight"), ({"predictor": "lstm"}, "predictor"),
+                            ({"anticipation_interval": 0}, "anticipation_interval"), ({"merge_ratio": 2.0}, "merge_ratio")):
+        with pytest.raises(ValueError, match=message):
+            HumanAwarePPO("MlpPolicy", FAKE_ID, **kwargs)
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL)
+    with pytest.raises(ValueError, match="HumanCoTraining"):
+        model.learn(200, callback=HumanCoTraining())
+
+
+def test_a_run_logs_the_methods_scalars_and_the_predictor_beats_constant_velocity(tmp_path):
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0, env_kwargs={})
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(2400)
+    rows = _progress(model, tmp_path)
+    keys = set(rows[-1])
+    for key in ("anticipation/val_mse", "anticipation/val_mse_constant_velocity", "utility/cos_true", "utility/gate",
+                "utility/w_velocity", "metrics/human_reward", "metrics/success", "metrics/penalty_high_forces",
+                "human/ep_rew_mean", "rollout/ep_rew_mean"):
+        assert key in keys, key
+    fits = [r for r in rows if r["anticipation/val_mse"]]
+    assert len(fits) >= 3
+    last = fits[-1]
+    assert float(last["anticipation/val_mse"]) < float(last["anticipation/val_mse_constant_velocity"])
+    assert model.utility.n_updates >= 2 and model.utility.has_estimate
+
+
+def test_tensorboard_gets_the_methods_scalars(tmp_path):
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0, tensorboard_log=str(tmp_path))
+    model.learn(1600)
+    (run,) = (tmp_path).iterdir()
+    events = EventAccumulator(str(run)).Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"anticipation/val_mse", "utility/gate", "utility/cos_true", "metrics/human_reward"} <= tags
+    assert run.name.startswith("HumanAwarePPO")
+
+
+def test_the_robot_side_never_sees_the_true_weights():
+    """With a person that ignores its weights, runs that differ only in the true weights are identical."""
+    runs = []
+    for setting in ("setting0", "setting4"):
+        model = HumanAwarePPO("MlpPolicy", _vec(human="scripted", preference=setting), **SMALL, seed=3)
+        model.learn(1200)
+        runs.append(model)
+    a, b = runs
+    np.testing.assert_array_equal(a.utility.samples, b.utility.samples)
+    for p, q in zip(a.policy.parameters(), b.policy.parameters()):
+        th.testing.assert_close(p, q, rtol=0, atol=0)
+    for p, q in zip(a.anticipation_model.parameters(), b.anticipation_model.parameters()):
+        th.testing.assert_close(p, q, rtol=0, atol=0)
+    assert not np.array_equal(a.env.env_method("true_preference_weights")[0], b.env.env_method("true_preference_weights")[0])
+
+
+def test_ppo_gradients_do_not_change_the_predictor():
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0)
+    model.learn(400)
+    predictor_ids = {id(p) for p in model.anticipation_model.parameters()}
+    assert not predictor_ids & {id(p) for group in model.policy.optimizer.param_groups for p in group["params"]}
+    assert not any(key.startswith("features_extractor") for key in model.policy.state_dict())
+    before = [p.detach().clone() for p in model.anticipation_model.parameters()]
+    policy_before = [p.detach().clone() for p in model.policy.parameters()]
+    model.train()
+    assert all(th.equal(p, q) for p, q in zip(before, model.anticipation_model.parameters()))
+    assert not all(th.equal(p, q) for p, q in zip(policy_before, model.policy.parameters()))
+
+
+def test_save_load_keeps_predictor_posterior_human_and_counters_and_continues(tmp_path):
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0, merge_ratio=0.1, foresight=8)
+    model.learn(1200)
+    model.save(tmp_path / "model.zip")
+    env = _vec(seed=9)
+    observations = env.reset()
+    loaded = HumanAwarePPO.load(tmp_path / "model.zip", env=env)
+    expected, _ = model.predict(observations, deterministic=True)
+    actions, _ = loaded.predict(observations, deterministic=True)
+    np.testing.assert_array_equal(actions, expected)
+    np.testing.assert_array_equal(loaded.utility.samples, model.utility.samples)
+    assert loaded.utility.n_updates == model.utility.n_updates
+    assert loaded.human_timesteps == model.human_learner.num_timesteps == 1200
+    assert loaded.merge_ratio == 0.1 and loaded.policy.features_extractor.foresight == 8
+    for p, q in zip(model.human_learner.policy.parameters(), loaded.human_learner.policy.parameters()):
+        th.testing.assert_close(p, q, rtol=0, atol=0)
+    standalone = HumanAwarePPO.load(tmp_path / "model.zip")  # predict() needs no env
+    np.testing.assert_array_equal(standalone.predict(observations, deterministic=True)[0], expected)
+    loaded.learn(400, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 1600 and loaded.human_learner.num_timesteps == 1600
+
+
+@pytest.mark.parametrize(("kwargs", "features"), [
+    ({"anticipation": False}, 25), ({"foresight": 0}, 29), ({"foresight": 5}, 29), ({"utility": False}, 29),
+    ({"merge_ratio": 0.5, "predictor": "transformer"}, 29),
+])
+def test_ablation_switches(kwargs, features):
+    reward_mode = "misaligned" if kwargs.get("utility") is False else "estimated"
+    model = HumanAwarePPO("MlpPolicy", _vec(reward_mode=reward_mode), **SMALL, seed=0, **kwargs)
+    assert model.policy.features_extractor.features_dim == features
+    model.learn(400)
+    assert (model.anticipation_module is None) == (kwargs.get("anticipation") is False)
+
+
+def test_eval_callback_and_evaluate_policy_work():
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0)
+    eval_env = _vec(human="scripted", n_envs=1, seed=7)
+    model.learn(400, callback=EvalCallback(eval_env, eval_freq=100, n_eval_episodes=1, verbose=0))
+    mean, _ = evaluate_policy(model, eval_env, n_eval_episodes=1)
+    assert np.isfinite(mean)

@@ -1,0 +1,103 @@
+"""The utility module: the contrastive likelihood, the sphere sampler, merging, persistence, validation."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from humanaware_envs.preferences import PREFERENCE_SETTINGS
+
+from sb3_humanaware import PreferencePosterior
+from sb3_humanaware.utility import log_likelihood, merge_samples, synthetic_demonstrations
+
+# per-episode feature scales of the order the envs give (speed sums, Newtons, counts)
+SCALES = np.array([20.0, 5.0, 10.0, 2.0, 1.0])
+
+
+def _posterior_after(weights, seed: int = 0, **kwargs) -> PreferencePosterior:
+    rng = np.random.default_rng(seed)
+    demonstrations, alternatives = synthetic_demonstrations(np.asarray(weights), SCALES, 100, 300, 3.0, rng)
+    posterior = PreferencePosterior(5, rationality=3.0, merge_ratio=0.0, seed=seed, **kwargs)
+    assert posterior.update(alternatives) is None  # first batch: scales and archive only
+    assert posterior.update(demonstrations) is not None
+    return posterior
+
+
+@pytest.mark.parametrize("setting", sorted(PREFERENCE_SETTINGS))
+def test_posterior_mean_recovers_each_named_settings_direction(setting):
+    weights = np.asarray(PREFERENCE_SETTINGS[setting])
+    estimate = _posterior_after(weights).raw_direction()
+    assert estimate @ weights / np.linalg.norm(weights) >= 0.9
+
+
+def test_likelihood_prefers_the_direction_the_demonstrations_do_better_on():
+    alternatives = -np.abs(np.random.default_rng(0).normal(size=(50, 2)))
+    demonstrations = alternatives[np.argsort(alternatives[:, 0])[-10:]]  # best on feature 0
+    directions = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+    scores = log_likelihood(directions, demonstrations, alternatives, 2.0)
+    assert scores[0] > scores[1] and scores[0] > scores[2]
+
+
+def test_samples_are_unit_vectors_and_a_resample_is_reproducible():
+    first, second = _posterior_after(PREFERENCE_SETTINGS["setting1"]), _posterior_after(PREFERENCE_SETTINGS["setting1"])
+    np.testing.assert_allclose(np.linalg.norm(first.samples, axis=1), 1.0)
+    np.testing.assert_array_equal(first.samples, second.samples)
+    assert first.samples.shape == (2000, 5)
+
+
+@pytest.mark.parametrize("ratio", [0.0, 0.1, 0.3, 0.5, 1.0])
+def test_merge_takes_the_documented_fraction_of_samples_from_the_previous_belief(ratio):
+    previous, new = np.full((1000, 5), 1.0), np.full((1000, 5), 2.0)
+    merged = merge_samples(previous, new, ratio, np.random.default_rng(0))
+    assert len(merged) == 1000
+    assert np.sum(merged[:, 0] == 1.0) == round(ratio * 1000)
+
+
+def test_merging_pulls_the_estimate_towards_the_previous_belief():
+    stay = _posterior_after(PREFERENCE_SETTINGS["setting2"])
+    fresh = _posterior_after(PREFERENCE_SETTINGS["setting4"])
+    before = stay.direction()
+    stay.merge_ratio = 0.5
+    stay.samples = merge_samples(stay.samples, fresh.samples, 0.5, stay.rng)
+    merged = stay.direction()
+    assert merged @ before > fresh.direction() @ before
+    assert merged @ fresh.direction() > before @ fresh.direction()
+
+
+def test_state_dict_round_trip_restores_samples_archive_scales_and_the_random_stream():
+    posterior = _posterior_after(PREFERENCE_SETTINGS["setting0"])
+    restored = PreferencePosterior(5, rationality=3.0, merge_ratio=0.0, seed=123)
+    restored.load_state_dict(posterior.state_dict())
+    np.testing.assert_array_equal(restored.samples, posterior.samples)
+    np.testing.assert_array_equal(restored.scales, posterior.scales)
+    batch, _ = synthetic_demonstrations(np.ones(5), SCALES, 50, 300, 3.0, np.random.default_rng(5))
+    posterior.update(batch)
+    restored.update(batch)
+    np.testing.assert_array_equal(restored.samples, posterior.samples)
+    with pytest.raises(KeyError, match="archive"):
+        restored.load_state_dict({"samples": posterior.state_dict()["samples"]})
+
+
+def test_a_feature_that_never_varies_gets_no_weight_until_it_does():
+    posterior = PreferencePosterior(3, seed=0)
+    rng = np.random.default_rng(0)
+    posterior.update(np.column_stack([-rng.random(40), -rng.random(40), np.zeros(40)]))
+    posterior.update(np.column_stack([-rng.random(40), -rng.random(40), np.zeros(40)]))
+    assert np.isnan(posterior.scales[2]) and posterior.reward_weights(10.0)[2] == 0.0
+    posterior.update(np.column_stack([-rng.random(40), -rng.random(40), -rng.random(40)]))
+    assert np.isfinite(posterior.scales[2])
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"merge_ratio": 1.5}, "merge_ratio"), ({"rationality": 0.0}, "rationality"), ({"archive_size": 0}, "archive_size"),
+])
+def test_bad_settings_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        PreferencePosterior(5, **kwargs)
+
+
+def test_bad_episode_features_are_rejected_before_touching_the_state():
+    posterior = _posterior_after(PREFERENCE_SETTINGS["setting0"])
+    samples = posterior.samples.copy()
+    for bad in (np.zeros((4, 3)), np.zeros((0, 5)), np.full((4, 5), np.nan)):
+        with pytest.raises(ValueError, match="episode features"):
+            posterior.update(bad)
+    np.testing.assert_array_equal(posterior.samples, samples)

@@ -14,6 +14,7 @@ algorithm (PPO, TD3, ...) collects its own rollouts. Who calls what, per env ste
 """
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from pathlib import Path
 from typing import Any, Sequence
@@ -28,6 +29,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_humanaware.anticipation import fit_predictor, make_windows
 from sb3_humanaware.human import HumanTransition
+from sb3_humanaware.wrappers import HumanInTheLoop
 
 #: Transitions per human update, over all envs (the method's 4000-step epochs).
 HUMAN_ROLLOUT_STEPS = 4000
@@ -309,13 +311,22 @@ class AnticipationTraining(BaseCallback):
         self.logger.record("anticipation/windows", report.n_train + report.n_val)
 
 
+ALTERNATIVES = ("counterfactual", "archive")
+
+
 class UtilityInference(BaseCallback):
     """Infer the person's preference weights from the training episodes and set the robot's estimated reward.
 
     Per step it sums each env's raw ``info["preference_features"]`` into the episode's Φ; at each
     rollout's end, every ``model.utility_interval`` rollouts, it updates ``model.utility`` (a
     :class:`~sb3_humanaware.utility.PreferencePosterior`) with the episodes finished since the last
-    update. After every rollout it sends the training envs ``set_preference_estimate(w, gate)``:
+    update as demonstrations, against ``model.alternatives``:
+
+    - ``"counterfactual"``: ``model.counterfactual_episodes`` episodes run now, in a copy of the training
+      env made from its spec, by the current robot policy (sampled actions) with a person who holds still;
+    - ``"archive"``: the posterior's archive of earlier training episodes.
+
+    After every rollout it sends the training envs ``set_preference_estimate(w, gate)``:
     ``w = model.preference_scale · ŵ / s`` and the success gate = the success rate of the last
     ``model.success_gate_episodes`` training episodes (an expected value, no coin flip; 0 turns the term off).
 
@@ -327,10 +338,43 @@ class UtilityInference(BaseCallback):
     def __init__(self, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.running: np.ndarray | None = None
+        self.counterfactual_env: gym.Env | None = None
 
     def _init_callback(self) -> None:
         self.running = np.zeros((self.training_env.num_envs, self.model.utility.n_features))
         self.true_weights = np.asarray(self.training_env.env_method("true_preference_weights", indices=[0])[0])
+        if self.model.alternatives == "counterfactual" and self.counterfactual_env is None:
+            self.counterfactual_env = self._make_counterfactual_env()
+        self.rng = np.random.default_rng(self.model.seed)
+
+    def _make_counterfactual_env(self) -> gym.Env:
+        spec = self.training_env.get_attr("spec", indices=[0])[0]
+        if spec is None:
+            raise ValueError("counterfactual alternatives need a registered training env (env.spec); "
+                             "use alternatives='archive' for unregistered envs")
+        layout = self.training_env.get_attr("layout", indices=[0])[0]
+        spec = dataclasses.replace(spec, additional_wrappers=())  # the two-agent env as registered (no wrappers)
+        return HumanInTheLoop(gym.make(spec), human="still", reward_mode="misaligned", history_length=layout.history_length)
+
+    def _counterfactual_features(self) -> np.ndarray:
+        """Φ of episodes by the current robot policy with a person who holds still."""
+        assert self.counterfactual_env is not None
+        episodes = []
+        for _ in range(self.model.counterfactual_episodes):
+            observation, _ = self.counterfactual_env.reset(seed=int(self.rng.integers(2**31)))
+            total, done = np.zeros(self.model.utility.n_features), False
+            while not done:
+                action, _ = self.model.predict(observation, deterministic=False)
+                observation, _, terminated, truncated, info = self.counterfactual_env.step(action)
+                total += info["preference_features"]
+                done = terminated or truncated
+            episodes.append(total)
+        return np.stack(episodes)
+
+    def _on_training_end(self) -> None:
+        if self.counterfactual_env is not None:
+            self.counterfactual_env.close()
+            self.counterfactual_env = None
 
     def _on_step(self) -> bool:
         assert self.running is not None
@@ -348,7 +392,8 @@ class UtilityInference(BaseCallback):
         utility = self.model.utility
         episodes = self.model.utility_episodes
         if _rollout_index(self.model) % self.model.utility_interval == 0 and len(episodes) >= 2:
-            report = utility.update(np.asarray(episodes))
+            alternatives = self._counterfactual_features() if self.counterfactual_env is not None else None
+            report = utility.update(np.asarray(episodes), alternatives)
             episodes.clear()
             if report is not None:
                 self.logger.record("utility/acceptance", report.acceptance)

@@ -33,6 +33,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_humanaware.anticipation import PREDICTORS, check_foresight, make_predictor
 from sb3_humanaware.callbacks import (
+    ALTERNATIVES,
     HUMAN_PPO_KWARGS,
     HUMAN_ROLLOUT_STEPS,
     AnticipationTraining,
@@ -67,7 +68,8 @@ class HumanAwarePPO(PPO):
         a co-trained person), a two-agent env (wrapped in ``HumanInTheLoop`` with ``human``), a
         ``HumanInTheLoop`` env, or a VecEnv of them. None only when loading.
     :param anticipation: feed the predicted human joints to the policy (False: the robot observation alone).
-    :param utility: add the estimated preference reward (needs ``reward_mode="estimated"`` in the wrapper).
+    :param utility: add the estimated preference reward (needs ``reward_mode="estimated"`` in the wrapper;
+        with ``utility=False`` an ``"estimated"`` wrapper stays at the task reward, as ``"misaligned"``).
     :param foresight: ``"dynamic"`` (the paper's 10/8/5 frames ahead), a fixed number of frames 1 … 10, or 0
         (append the current true human joints, no prediction: an ablation).
     :param predictor: ``"mlp"`` or ``"transformer"`` (:mod:`sb3_humanaware.anticipation`).
@@ -79,11 +81,15 @@ class HumanAwarePPO(PPO):
     :param anticipation_batch_size: windows per predictor minibatch.
     :param anticipation_windows: at most this many (the latest) windows per training.
     :param utility_interval: rollouts between posterior updates (the first batch sets scales and archive).
+    :param alternatives: the likelihood's alternative episodes: ``"counterfactual"`` (the current robot with a
+        person who holds still, ``counterfactual_episodes`` per inference, run in a copy of the env) or
+        ``"archive"`` (earlier training episodes); see :mod:`sb3_humanaware.utility`.
+    :param counterfactual_episodes: counterfactual episodes per inference.
     :param merge_ratio: γ, the weight of the previous belief when merging (0, 0.1, 0.3, 0.5, …).
     :param rationality: β of the Boltzmann-rational person in the likelihood.
     :param preference_scale: c in the estimated reward gate · c · (ŵ/s)·φ_t.
     :param success_gate_episodes: the gate is the success rate of this many latest training episodes.
-    :param archive_size: earlier episodes kept as the likelihood's alternatives.
+    :param archive_size: earlier episodes kept as the likelihood's alternatives in archive mode.
     :param n_envs: envs to make when ``env`` is an id.
     :param env_kwargs: keyword arguments of ``gym.make`` when ``env`` is an id (e.g. ``preference="setting1"``).
     :param human: the person when HumanAwarePPO wraps the env itself (``"co-trained"``, ``"frozen:<path>"``, …).
@@ -121,6 +127,8 @@ class HumanAwarePPO(PPO):
         anticipation_batch_size: int = 256,
         anticipation_windows: int = 10_000,
         utility_interval: int = 5,
+        alternatives: str = "counterfactual",
+        counterfactual_episodes: int = 10,
         merge_ratio: float = 0.3,
         rationality: float = 1.0,
         preference_scale: float = 10.0,
@@ -144,6 +152,10 @@ class HumanAwarePPO(PPO):
                             ("success_gate_episodes", success_gate_episodes), ("n_envs", n_envs)):
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if alternatives not in ALTERNATIVES:
+            raise ValueError(f"unknown alternatives {alternatives!r}; valid: {list(ALTERNATIVES)}")
+        if not isinstance(counterfactual_episodes, int) or counterfactual_episodes < 1:
+            raise ValueError(f"counterfactual_episodes must be an integer >= 1, got {counterfactual_episodes!r}")
         if preference_scale < 0:
             raise ValueError(f"preference_scale must be >= 0, got {preference_scale}")
         self.anticipation, self.utility_enabled = anticipation, utility
@@ -163,6 +175,7 @@ class HumanAwarePPO(PPO):
         self.utility_interval, self.merge_ratio, self.rationality = utility_interval, merge_ratio, rationality
         self.preference_scale, self.success_gate_episodes = preference_scale, success_gate_episodes
         self.archive_size = archive_size
+        self.alternatives, self.counterfactual_episodes = alternatives, counterfactual_episodes
         self.utility_episodes: list[list[float]] = []
         self.recent_successes: list[float] = []
         self.success_gate = 0.0
@@ -181,7 +194,9 @@ class HumanAwarePPO(PPO):
         if self.anticipation and not layout.has_history:
             raise ValueError("anticipation needs HumanInTheLoop(..., history_length >= 2); this env has no joint history")
         modes = set(env.get_attr("reward_mode"))
-        if modes != {reward_mode}:
+        # without the utility module no estimate is ever set, so "estimated" is the task reward as well
+        allowed = {"estimated"} if self.utility_enabled else {"misaligned", "estimated"}
+        if not modes <= allowed:
             raise ValueError(
                 f"HumanAwarePPO(utility={self.utility_enabled}) needs HumanInTheLoop(reward_mode={reward_mode!r}), "
                 f"got {sorted(modes)}"

@@ -10,13 +10,21 @@ with unknown unit direction u (in scaled units)::
 
     log p(D | u) = Σ_{ξ ∈ D} [ β·u·Φ̃(ξ) − log Σ_{ξ' ∈ A ∪ {ξ}} exp(β·u·Φ̃(ξ')) ],   Φ̃ = Φ / s
 
-- demonstrations D: the episodes since the last inference (the latest ones);
-- alternatives A: an archive of *earlier* episodes (the last ``archive_size`` before D). Why: the person
-  is a learner improving its own return, task + w·φ; what it does now is what it chose over what it did
-  before, so episodes where the features it cares about got better count as evidence for those
-  features. The contrast cancels the features' constant offsets (all ≤ 0) that make the unnormalised
-  DemPref term favour "the person likes penalties", so no abs() is needed. Known confound: the robot
-  learns at the same time and moves the features too; the estimate reflects both (method.md §6.1 item 5).
+- demonstrations D: the episodes since the last inference (the latest ones, with the real person);
+- alternatives A, one of two sets (``UtilityInference(alternatives=...)``):
+
+  - ``"counterfactual"`` (default): episodes of the *same robot policy* with a reference person who
+    does not move (``human="still"``), run at inference time. The person's own behaviour is then the only
+    difference, so what it buys on each feature is the evidence: a person who cares about a feature makes
+    it better than the still person would. This isolates the person's influence from the robot's
+    learning (the features are mostly robot-driven, method.md §6.1 item 5) at the cost of a few extra
+    episodes per inference.
+  - ``"archive"``: the last ``archive_size`` *earlier* training episodes. The person is a learner, so what it
+    does now is what it chose over what it did before. Cheaper, but confounded: the robot learns at the same
+    time and moves the same features.
+
+  Either way the contrast cancels the features' common offset (all are ≤ 0), which made the unnormalised
+  DemPref term favour "the person likes penalties"; no abs() is needed.
 
 **Prior and sampler.** Uniform on the unit sphere; Metropolis–Hastings in NumPy with several vectorised
 chains, a Gaussian step renormalised onto the sphere (symmetric), the step size tuned during burn-in
@@ -67,7 +75,7 @@ class SamplerSettings:
     every ``thin``-th step; ``proposal_std`` is the initial Gaussian step (tuned during burn-in)."""
 
     n_samples: int = 2000
-    n_chains: int = 8
+    n_chains: int = 20
     burn_in: int = 500
     thin: int = 10
     proposal_std: float = 0.1
@@ -133,7 +141,7 @@ class PreferencePosterior:
     :param n_features: number of preference features.
     :param rationality: β of the Boltzmann-rational person.
     :param merge_ratio: γ, the weight on the previous belief (0 … 1).
-    :param archive_size: how many earlier episodes serve as alternatives.
+    :param archive_size: how many earlier episodes serve as alternatives in archive mode.
     :param sampler: MCMC settings.
     :param seed: seed of the sampler's and the merge's random numbers.
     """
@@ -188,34 +196,44 @@ class PreferencePosterior:
         """Φ / s, with 0 for features that have no scale yet."""
         return np.nan_to_num(features / self.scales)
 
-    def update(self, episode_features: np.ndarray) -> InferenceReport | None:
-        """Infer from the latest episodes (``(D, n)`` raw Φ) against the archive, merge, then archive them.
+    def update(self, episode_features: np.ndarray, alternatives: np.ndarray | None = None) -> InferenceReport | None:
+        """Infer from the latest episodes (``(D, n)`` raw Φ) against alternatives, and merge.
 
-        :return: the report, or None when there were no alternatives yet (the first batch only sets scales
-            and fills the archive).
+        :param episode_features: the demonstrations.
+        :param alternatives: ``(A, n)`` raw Φ of counterfactual episodes; None: use the archive of earlier
+            demonstrations, then add these to it.
+        :return: the report, or None when there were no alternatives yet (in archive mode the first batch only
+            sets scales and fills the archive).
         """
-        features = np.asarray(episode_features, dtype=np.float64)
-        if features.ndim != 2 or features.shape[1] != self.n_features or len(features) == 0:
-            raise ValueError(f"episode features must have shape (episodes > 0, {self.n_features}), got {features.shape}")
-        if not np.all(np.isfinite(features)):
-            raise ValueError("episode features must be finite")
-        spread = features.std(axis=0)
+        features = self._check(episode_features)
+        candidates = self._check(alternatives) if alternatives is not None else self.archive
+        pooled = np.concatenate([features, candidates])
+        spread = pooled.std(axis=0)
         unset = np.isnan(self.scales) & (spread > 0)
         self.scales[unset] = spread[unset]
         report = None
-        if len(self.archive):
+        if len(candidates):
             start = time.perf_counter()
             new, acceptance = sample_sphere_posterior(
-                self.scaled(features), self.scaled(self.archive), self.rationality, self.rng, self.sampler
+                self.scaled(features), self.scaled(candidates), self.rationality, self.rng, self.sampler
             )
             self.samples = merge_samples(self.samples, new, self.merge_ratio, self.rng)
             self.n_updates += 1
             report = InferenceReport(
                 self.direction(), acceptance, float(1.0 - np.linalg.norm(self.samples.mean(axis=0))),
-                len(features), len(self.archive), time.perf_counter() - start,
+                len(features), len(candidates), time.perf_counter() - start,
             )
-        self.archive = np.concatenate([self.archive, features])[-self.archive_size:]
+        if alternatives is None:
+            self.archive = np.concatenate([self.archive, features])[-self.archive_size:]
         return report
+
+    def _check(self, episode_features: np.ndarray) -> np.ndarray:
+        features = np.asarray(episode_features, dtype=np.float64)
+        if features.ndim != 2 or features.shape[1] != self.n_features or len(features) == 0:
+            raise ValueError(f"episode features must have shape (episodes > 0, {self.n_features}), got {features.shape}")
+        if not np.all(np.isfinite(features)):
+            raise ValueError("episode features must be finite")
+        return features
 
     # ----------------------------------------------------------------- persistence (tensors, for SB3's zip)
     def state_dict(self) -> dict[str, th.Tensor]:

@@ -44,7 +44,7 @@ def test_wrong_envs_and_settings_get_clear_messages():
     with pytest.raises(ValueError, match="reward_mode='estimated'"):
         HumanAwarePPO("MlpPolicy", _vec(reward_mode="misaligned"))
     with pytest.raises(ValueError, match="reward_mode='misaligned'"):
-        HumanAwarePPO("MlpPolicy", _vec(), utility=False)
+        HumanAwarePPO("MlpPolicy", _vec(reward_mode="coopt"), utility=False)
     with pytest.raises(ValueError, match="HumanInTheLoop"):
         HumanAwarePPO("MlpPolicy", make_vec_env("Pendulum-v1"))
     with pytest.raises(ValueError, match="history"):

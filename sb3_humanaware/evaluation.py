@@ -1,0 +1,140 @@
+"""The paper's evaluation: episodes of a trained robot with a chosen person, and their metrics.
+
+Columns (per episode, then mean ± 95 % confidence interval over episodes): the person's reward
+(task + true preference), the weighted penalties of particle hits, force on non-target and high forces
+(Σ_t w_i φ_i with the true weights, in reward units, as the paper reports them), the other two
+penalties, and the success rate. Actions are sampled, as in the paper, unless ``deterministic``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_humanaware.human import HumanPolicy, PolicyHuman
+from sb3_humanaware.ppo import HumanAwarePPO
+from sb3_humanaware.wrappers import HISTORY_LENGTH, HumanInTheLoop
+
+#: (metric key, column title), the paper's columns first.
+COLUMNS: tuple[tuple[str, str], ...] = (
+    ("human_reward", "Human reward"),
+    ("penalty_particle_hit", "Hit"),
+    ("penalty_force_nontarget", "Force"),
+    ("penalty_high_forces", "High force"),
+    ("success", "Success rate"),
+    ("penalty_velocity", "Velocity"),
+    ("penalty_particle_velocity", "Particle velocity"),
+    ("task_reward", "Task reward"),
+)
+# two-sided 95 % Student-t quantiles for 1 … 30 degrees of freedom (beyond: the normal 1.96)
+_T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def mean_ci(values: Iterable[float]) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % Student-t confidence interval (0 for a single value)."""
+    array = np.asarray(list(values), dtype=np.float64)
+    if len(array) == 0:
+        return math.nan, math.nan
+    if len(array) == 1:
+        return float(array[0]), 0.0
+    t = _T95[len(array) - 2] if len(array) - 1 <= len(_T95) else 1.96
+    return float(array.mean()), float(t * array.std(ddof=1) / math.sqrt(len(array)))
+
+
+def model_human(model: BaseAlgorithm) -> HumanPolicy | None:
+    """The person co-trained and saved inside a HumanAwarePPO model (None for other models)."""
+    if isinstance(model, HumanAwarePPO) and model.human_learner is not None:
+        return PolicyHuman(model.human_learner.policy)
+    return None
+
+
+def evaluation_env(env_id: str, setting: str, model: BaseAlgorithm, human: str | HumanPolicy, **env_kwargs: Any) -> HumanInTheLoop:
+    """The robot's env for ``model``: the joint history only if the model's observation has one."""
+    env = gym.make(env_id, preference=setting, **env_kwargs)
+    robot_size = env.observation_space["robot"].shape[0]
+    observed = model.observation_space.shape[0]
+    history = 0 if observed == robot_size else HISTORY_LENGTH
+    wrapped = HumanInTheLoop(env, human=human, reward_mode="misaligned", history_length=history)
+    if wrapped.observation_space.shape != model.observation_space.shape:
+        raise ValueError(
+            f"the model observes {model.observation_space.shape}, but {env_id} gives {wrapped.observation_space.shape}: "
+            "was it trained on another env?"
+        )
+    return wrapped
+
+
+def evaluate(
+    model: BaseAlgorithm,
+    env: HumanInTheLoop,
+    episodes: int = 20,
+    seed: int = 1000,
+    deterministic: bool = False,
+) -> list[dict[str, float]]:
+    """Run ``episodes`` episodes (seeds ``seed``, ``seed + 1``, …); one row of metrics per episode."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    rows = []
+    for episode in range(episodes):
+        observation, _ = env.reset(seed=seed + episode)
+        done = False
+        while not done:
+            action, _ = model.predict(observation, deterministic=deterministic)
+            observation, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        rows.append({key: float(info[f"episode_{key}"]) for key, _ in COLUMNS})
+    return rows
+
+
+def summarise(rows: list[dict[str, float]]) -> dict[str, tuple[float, float]]:
+    """Mean ± 95 % CI of each column over the rows."""
+    return {key: mean_ci(row[key] for row in rows) for key, _ in COLUMNS}
+
+
+def format_cell(mean: float, ci: float, digits: int = 2) -> str:
+    return f"{mean:.{digits}f} ± {ci:.{digits}f}"
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def summary_markdown(summary: dict[str, tuple[float, float]]) -> str:
+    header = [title for _, title in COLUMNS]
+    return markdown_table(header, [[format_cell(*summary[key]) for key, _ in COLUMNS]])
+
+
+def write_atomically(path: str | Path, text: str) -> None:
+    """Write through a temporary file in the same folder and rename it: never a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(text)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def rows_csv(rows: list[dict[str, float]]) -> str:
+    """Per-episode rows as CSV text."""
+    lines = [",".join(key for key, _ in COLUMNS)]
+    lines += [",".join(repr(row[key]) for key, _ in COLUMNS) for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def results_json(rows: list[dict[str, float]], **metadata: Any) -> str:
+    """The evaluation record ``table`` reads: metadata, the summary and the per-episode rows."""
+    return json.dumps({**metadata, "summary": summarise(rows), "episodes": rows}, indent=2)

@@ -1,0 +1,167 @@
+"""Experiment runs on disk: one folder per (method, env, setting, seed), trained through rl_zoo3.
+
+Layout (``runs/`` by default)::
+
+    <runs>/<name>/<env-name>/<setting>/seed<k>/
+        run.json        what was asked: name, algo, env, setting, seed, timesteps, params (written first)
+        config.yml      the single hyperparameter entry handed to rl_zoo3 (safe YAML)
+        human.zip       the co-trained person of PPO/TD3 baselines (HumanAwarePPO keeps it in its zip)
+        zoo/<algo>/<env-name>_<i>/   rl_zoo3's own run folder(s): checkpoints, the final <env-name>.zip
+        tb/             TensorBoard logs
+        eval.json       what ``evaluate_run`` measured (``table`` reads it)
+
+``name`` is the method's label in tables and plots (default: the algorithm key; e.g.
+``humanaware_ppo-no_utility`` for an ablation). A run that was interrupted resumes from its latest
+checkpoint when trained again with the same arguments.
+"""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sb3_humanaware import zoo
+from sb3_humanaware.configs import ALGORITHMS, ConfigError, check_env_id, load_entry, validate_entry
+from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, results_json, rows_csv, write_atomically
+
+_CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip$")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What a run is: the method's label, its algorithm key and hyperparameter overrides, the env, setting and seed."""
+
+    algo: str
+    env: str
+    setting: str = "setting1"
+    seed: int = 0
+    timesteps: int = 100_000
+    name: str = ""
+    params: dict[str, Any] = field(default_factory=dict)
+    config: str | None = None
+
+    @property
+    def label(self) -> str:
+        return self.name or self.algo
+
+    def folder(self, runs: str | Path) -> Path:
+        return Path(runs) / self.label / self.env.replace("/", "-") / self.setting / f"seed{self.seed}"
+
+
+def env_name(env_id: str) -> str:
+    """rl_zoo3's folder name of an env id."""
+    return env_id.replace("/", "-")
+
+
+def final_model(folder: Path) -> Path | None:
+    """The final model of a run (the latest rl_zoo3 run folder that has one)."""
+    spec = read_spec(folder)
+    models = sorted((folder / "zoo" / spec.algo).glob(f"{env_name(spec.env)}_*/{env_name(spec.env)}.zip"),
+                    key=lambda p: int(p.parent.name.rsplit("_", 1)[1]))
+    return models[-1] if models else None
+
+
+def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
+    """The checkpoint with the most steps of any of the run's rl_zoo3 folders."""
+    found = [(p, int(m.group(1))) for p in folder.glob("zoo/*/*/rl_model_*_steps.zip") if (m := _CHECKPOINT.search(p.name))]
+    return max(found, key=lambda item: item[1]) if found else None
+
+
+def read_spec(folder: str | Path) -> RunSpec:
+    path = Path(folder) / "run.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"not a run folder (no run.json): {folder}")
+    return RunSpec(**json.loads(path.read_text()))
+
+
+def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 50_000, progress: bool = True) -> Path:
+    """Train (or resume, or skip if finished) one run through rl_zoo3; return its folder."""
+    if spec.algo not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm {spec.algo!r}; valid: {sorted(ALGORITHMS)}")
+    check_env_id(spec.env)
+    if spec.timesteps < 1:
+        raise ConfigError(f"timesteps must be >= 1, got {spec.timesteps}")
+    entry = load_entry(spec.algo, spec.env, spec.config)
+    folder = spec.folder(runs)
+    folder.mkdir(parents=True, exist_ok=True)
+    if (folder / "run.json").is_file() and read_spec(folder) != spec:
+        raise ConfigError(f"{folder} holds a run with other arguments ({read_spec(folder)}); choose another --name or --runs")
+    write_atomically(folder / "run.json", json.dumps(asdict(spec), indent=2))
+    if final_model(folder) is not None:
+        return folder
+    entry.update(n_timesteps=spec.timesteps, env_kwargs={**entry.get("env_kwargs", {}), "preference": spec.setting})
+    entry.update(spec.params)
+    validate_entry(spec.algo, entry, where=f"{spec.label} with params {spec.params}")
+    _point_human_callbacks(entry, folder / "human.zip")
+    write_atomically(folder / "config.yml", yaml.safe_dump({spec.env: entry}, sort_keys=False))
+    arguments = ["--algo", spec.algo, "--env", spec.env, "--seed", str(spec.seed), "--conf-file", str(folder / "config.yml"),
+                 "-f", str(folder / "zoo"), "-tb", str(folder / "tb"), "--save-freq", str(save_freq), "--eval-freq", "-1"]
+    checkpoint = latest_checkpoint(folder)
+    steps = spec.timesteps
+    if checkpoint is not None:
+        if checkpoint[1] >= spec.timesteps:  # stopped after its last checkpoint: that is the final model
+            shutil.copyfile(checkpoint[0], checkpoint[0].with_name(f"{env_name(spec.env)}.zip"))
+            return folder
+        steps = spec.timesteps - checkpoint[1]
+        arguments += ["-i", str(checkpoint[0])]
+    arguments += ["-n", str(steps)] + (["-P"] if progress else [])
+    zoo.main(["train", *arguments])
+    return folder
+
+
+def _point_human_callbacks(entry: dict[str, Any], human_path: Path) -> None:
+    """Have HumanCoTraining save the person next to the run (and resume from it)."""
+    callbacks = entry.get("callback", [])
+    callbacks = callbacks if isinstance(callbacks, list) else [callbacks]
+    pointed = []
+    for callback in callbacks:
+        name, kwargs = (next(iter(callback.items())) if isinstance(callback, dict) else (callback, {}))
+        if name.endswith("HumanCoTraining"):
+            kwargs = {**(kwargs or {}), "save_path": str(human_path)}
+            if human_path.is_file():
+                kwargs["load_path"] = str(human_path)
+        pointed.append({name: kwargs} if kwargs else name)
+    if pointed:
+        entry["callback"] = pointed
+
+
+def load_run_model(folder: Path):
+    """The run's final model, loaded on the CPU."""
+    spec = read_spec(folder)
+    path = final_model(folder)
+    if path is None:
+        raise FileNotFoundError(f"{folder} has no final model yet: train it first")
+    return ALGORITHMS[spec.algo].load(path, device="cpu")
+
+
+def run_human(folder: Path, model: Any, human: str) -> Any:
+    """Resolve ``human="co-trained"`` to the person trained with the run; other choices pass through."""
+    if human != "co-trained":
+        return human
+    inside = model_human(model)
+    if inside is not None:
+        return inside
+    saved = folder / "human.zip"
+    if saved.is_file():
+        return f"frozen:{saved}"
+    raise FileNotFoundError(f"{folder} has no co-trained person (no human.zip); choose --human scripted|still|frozen:<path>")
+
+
+def evaluate_run(folder: str | Path, episodes: int = 20, human: str = "co-trained", seed: int = 1000,
+                 deterministic: bool = False) -> dict[str, Any]:
+    """Evaluate a run's final model; write ``eval.json`` and ``eval_episodes.csv`` into the run folder."""
+    folder = Path(folder)
+    spec = read_spec(folder)
+    model = load_run_model(folder)
+    env = evaluation_env(spec.env, spec.setting, model, run_human(folder, model, human))
+    rows = evaluate(model, env, episodes=episodes, seed=seed, deterministic=deterministic)
+    env.close()
+    record = json.loads(results_json(rows, run=asdict(spec), human=human, seed=seed, deterministic=deterministic))
+    write_atomically(folder / "eval.json", json.dumps(record, indent=2))
+    write_atomically(folder / "eval_episodes.csv", rows_csv(rows))
+    return record

@@ -18,22 +18,27 @@ from humanaware_envs.registration import ENV_IDS
 from stable_baselines3 import PPO, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.ppo import HumanAwarePPO
 
 CONFIG_DIR = Path(__file__).with_name("zoo_configs")
-#: Algorithm keys: the zoo's ``--algo`` names and their classes (``ppo_coopt`` is PPO on the co-opt reward).
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
+#: Algorithm keys trained through rl_zoo3 (its ``--algo`` names) and their classes; ``ppo_coopt`` is PPO on the
+#: co-opt reward (its own key, so its runs and default file are its own).
+ZOO_ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
     "humanaware_ppo": HumanAwarePPO,
     "ppo": PPO,
     "ppo_coopt": PPO,
     "td3": TD3,
 }
+#: Every algorithm key of the CLI: the zoo's and MADDPG (two learners on the PettingZoo view; trained by us).
+ALGORITHMS: dict[str, type] = {**ZOO_ALGORITHMS, "maddpg": MADDPG}
 #: Keys rl_zoo3's ExperimentManager consumes itself (everything else goes to the constructor).
 ZOO_KEYS = frozenset({
     "n_timesteps", "policy", "n_envs", "normalize", "env_wrapper", "vec_env_wrapper",
     "callback", "frame_stack", "env_kwargs", "monitor_kwargs", "noise_type", "noise_std", "policy_kwargs",
 })
-_NOT_FROM_YAML = {"self", "policy", "env", "device", "verbose", "seed", "tensorboard_log", "_init_setup_model"}
+_NOT_FROM_YAML = {"self", "policy", "env", "device", "verbose", "seed", "tensorboard_log", "_init_setup_model",
+                  "observation_spaces", "action_spaces"}
 
 
 class ConfigError(ValueError):

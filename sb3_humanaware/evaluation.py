@@ -19,6 +19,7 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_humanaware.human import HumanPolicy, PolicyHuman
+from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.ppo import HumanAwarePPO
 from sb3_humanaware.wrappers import HISTORY_LENGTH, HumanInTheLoop
 
@@ -49,10 +50,12 @@ def mean_ci(values: Iterable[float]) -> tuple[float, float]:
     return float(array.mean()), float(t * array.std(ddof=1) / math.sqrt(len(array)))
 
 
-def model_human(model: BaseAlgorithm) -> HumanPolicy | None:
-    """The person co-trained and saved inside a HumanAwarePPO model (None for other models)."""
+def model_human(model: Any) -> HumanPolicy | None:
+    """The person trained and saved inside a HumanAwarePPO or MADDPG model (None for other models)."""
     if isinstance(model, HumanAwarePPO) and model.human_learner is not None:
         return PolicyHuman(model.human_learner.policy)
+    if isinstance(model, MADDPG):
+        return model.human_policy()
     return None
 
 

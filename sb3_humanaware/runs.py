@@ -12,7 +12,7 @@ Layout (``runs/`` by default)::
 
 ``name`` is the method's label in tables and plots (default: the algorithm key; e.g.
 ``humanaware_ppo-no_utility`` for an ablation). A run that was interrupted resumes from its latest
-checkpoint when trained again with the same arguments.
+checkpoint when trained again with the same arguments (MADDPG, trained outside rl_zoo3, has no checkpoints).
 """
 from __future__ import annotations
 
@@ -24,10 +24,13 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from humanaware_envs.multiagent import parallel_env
+from stable_baselines3.common.logger import configure
 
 from sb3_humanaware import zoo
-from sb3_humanaware.configs import ALGORITHMS, ConfigError, check_env_id, load_entry, validate_entry
+from sb3_humanaware.configs import ALGORITHMS, ZOO_KEYS, ConfigError, check_env_id, load_entry, validate_entry
 from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, results_json, rows_csv, write_atomically
+from sb3_humanaware.maddpg import MADDPG
 
 _CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip$")
 
@@ -97,8 +100,12 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 50_000,
     entry.update(n_timesteps=spec.timesteps, env_kwargs={**entry.get("env_kwargs", {}), "preference": spec.setting})
     entry.update(spec.params)
     validate_entry(spec.algo, entry, where=f"{spec.label} with params {spec.params}")
-    _point_human_callbacks(entry, folder / "human.zip")
+    if spec.algo != "maddpg":
+        _point_human_callbacks(entry, folder / "human.zip")
     write_atomically(folder / "config.yml", yaml.safe_dump({spec.env: entry}, sort_keys=False))
+    if spec.algo == "maddpg":
+        _train_maddpg(spec, folder, entry)
+        return folder
     arguments = ["--algo", spec.algo, "--env", spec.env, "--seed", str(spec.seed), "--conf-file", str(folder / "config.yml"),
                  "-f", str(folder / "zoo"), "-tb", str(folder / "tb"), "--save-freq", str(save_freq), "--eval-freq", "-1"]
     checkpoint = latest_checkpoint(folder)
@@ -112,6 +119,19 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 50_000,
     arguments += ["-n", str(steps)] + (["-P"] if progress else [])
     zoo.main(["train", *arguments])
     return folder
+
+
+def _train_maddpg(spec: RunSpec, folder: Path, entry: dict[str, Any]) -> None:
+    """MADDPG is not an SB3 algorithm: train it here on the PettingZoo view, in the zoo's folder layout."""
+    env = parallel_env(spec.env, **entry.get("env_kwargs", {}))
+    kwargs = {key: value for key, value in entry.items() if key not in ZOO_KEYS}
+    model = MADDPG(env, seed=spec.seed, **kwargs)
+    model.logger = configure(str(folder / "tb" / "MADDPG_1"), ["csv", "tensorboard"])
+    model.learn(spec.timesteps)
+    out = folder / "zoo" / "maddpg" / f"{env_name(spec.env)}_1"
+    out.mkdir(parents=True, exist_ok=True)
+    model.save(out / f"{env_name(spec.env)}.zip")
+    env.close()
 
 
 def _point_human_callbacks(entry: dict[str, Any], human_path: Path) -> None:

@@ -1,7 +1,7 @@
 """rl-zoo entry point: ``python -m sb3_humanaware.zoo train|enjoy [rl_zoo3 arguments]``.
 
 rl_zoo3's ``--algo`` accepts only keys of ``rl_zoo3.ALGOS``; this module adds ours
-(:data:`~sb3_humanaware.configs.ALGORITHMS`: ``humanaware_ppo``, ``ppo_coopt``) and hands over to
+(:data:`~sb3_humanaware.configs.ZOO_ALGORITHMS`: ``humanaware_ppo``, ``ppo_coopt``) and hands over to
 rl_zoo3's own ``train()`` / ``enjoy()``, so everything else is the zoo's (ExperimentManager, logs,
 checkpoints, evaluation, ``enjoy``). It also
 
@@ -27,7 +27,7 @@ import rl_zoo3.train
 from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_humanaware.configs import ALGORITHMS, check_env_id, default_config, load_entry
+from sb3_humanaware.configs import ZOO_ALGORITHMS, check_env_id, default_config, load_entry
 
 COMMANDS = ("train", "enjoy")
 
@@ -51,7 +51,7 @@ class ResumingExperimentManager(ExperimentManager):
 
 def register_algorithms() -> None:
     """Make our algorithm keys known to rl_zoo3 (idempotent)."""
-    rl_zoo3.ALGOS.update(ALGORITHMS)
+    rl_zoo3.ALGOS.update(ZOO_ALGORITHMS)
 
 
 def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
@@ -65,7 +65,7 @@ def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
         known, _ = _train_parser().parse_known_args(arguments)
         if known.algo is None or known.env is None:
             raise SystemExit("train needs --algo and --env")
-        if known.algo not in ALGORITHMS:
+        if known.algo not in ZOO_ALGORITHMS:
             return arguments  # one of rl_zoo3's own algorithms: its own file and checks
         check_env_id(known.env)
         if known.conf_file is None:

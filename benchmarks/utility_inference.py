@@ -1,8 +1,8 @@
 """How fast and how well does the utility module infer a known preference direction?
 
 ``python benchmarks/utility_inference.py`` draws synthetic Boltzmann-rational episodes
-(:func:`~sb3_humanaware.utility.synthetic_demonstrations`: 100 demonstrations chosen from 300 candidate
-episodes, β = 3, per-feature scales of the envs' order) for each named setting and several seeds, runs one
+(:func:`~sb3_humanaware.utility.synthetic_demonstrations`: 200 demonstrations chosen from 500 candidate
+episodes with a task return and five features, β = 5, per-feature scales of the envs' order) for each named setting and several seeds, runs one
 posterior update with the default sampler (20 chains, 500 burn-in, thin 10, 2000 samples), and prints
 cos(ŵ, w_true) and the wall time of the resample.
 """
@@ -16,7 +16,8 @@ from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware.utility import PreferencePosterior, synthetic_demonstrations
 
-SCALES = np.array([20.0, 5.0, 10.0, 2.0, 1.0])
+SCALES = np.array([1.0, 20.0, 5.0, 10.0, 2.0, 1.0])  # task return (nearly the same in every candidate), then the features
+RATIONALITY = 5.0
 
 
 def main() -> None:
@@ -29,11 +30,10 @@ def main() -> None:
         weights = np.asarray(weights)
         cosines, seconds = [], []
         for seed in range(args.seeds):
-            demonstrations, alternatives = synthetic_demonstrations(weights, SCALES, 100, 300, 3.0, np.random.default_rng(seed))
-            posterior = PreferencePosterior(5, rationality=3.0, merge_ratio=0.0, seed=seed)
-            posterior.update(alternatives)
+            demonstrations, alternatives = synthetic_demonstrations(weights, SCALES, 200, 500, RATIONALITY, np.random.default_rng(seed))
+            posterior = PreferencePosterior(5, rationality=RATIONALITY, merge_ratio=0.0, seed=seed)
             start = time.perf_counter()
-            posterior.update(demonstrations)
+            posterior.update(demonstrations, alternatives)
             seconds.append(time.perf_counter() - start)
             cosines.append(float(posterior.raw_direction() @ weights / np.linalg.norm(weights)))
         print(f"| {name} | {np.mean(cosines):.3f} ({np.min(cosines):.3f}) | {np.mean(seconds):.2f} ({np.max(seconds):.2f}) |")

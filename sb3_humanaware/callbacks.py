@@ -317,7 +317,8 @@ ALTERNATIVES = ("counterfactual", "archive")
 class UtilityInference(BaseCallback):
     """Infer the person's preference weights from the training episodes and set the robot's estimated reward.
 
-    Per step it sums each env's raw ``info["preference_features"]`` into the episode's Φ; at each
+    Per step it sums each env's ``info["task_reward"]`` and raw ``info["preference_features"]`` into the
+    episode's record [R, Φ]; at each
     rollout's end, every ``model.utility_interval`` rollouts, it updates ``model.utility`` (a
     :class:`~sb3_humanaware.utility.PreferencePosterior`) with the episodes finished since the last
     update as demonstrations, against ``model.alternatives``:
@@ -327,7 +328,7 @@ class UtilityInference(BaseCallback):
     - ``"archive"``: the posterior's archive of earlier training episodes.
 
     After every rollout it sends the training envs ``set_preference_estimate(w, gate)``:
-    ``w = model.preference_scale · ŵ / s`` and the success gate = the success rate of the last
+    ``w = model.preference_scale · ŵ`` (ŵ in task-reward units) and the success gate = the success rate of the last
     ``model.success_gate_episodes`` training episodes (an expected value, no coin flip; 0 turns the term off).
 
     Logs ``utility/w_<feature>`` (ŵ as unit raw-feature weights), ``utility/gate``, ``utility/acceptance``,
@@ -341,7 +342,7 @@ class UtilityInference(BaseCallback):
         self.counterfactual_env: gym.Env | None = None
 
     def _init_callback(self) -> None:
-        self.running = np.zeros((self.training_env.num_envs, self.model.utility.n_features))
+        self.running = np.zeros((self.training_env.num_envs, self.model.utility.n_features + 1))
         self.true_weights = np.asarray(self.training_env.env_method("true_preference_weights", indices=[0])[0])
         if self.model.alternatives == "counterfactual" and self.counterfactual_env is None:
             self.counterfactual_env = self._make_counterfactual_env()
@@ -357,16 +358,17 @@ class UtilityInference(BaseCallback):
         return HumanInTheLoop(gym.make(spec), human="still", reward_mode="misaligned", history_length=layout.history_length)
 
     def _counterfactual_features(self) -> np.ndarray:
-        """Φ of episodes by the current robot policy with a person who holds still."""
+        """Records [R, Φ] of episodes by the current robot policy with a person who holds still."""
         assert self.counterfactual_env is not None
         episodes = []
         for _ in range(self.model.counterfactual_episodes):
             observation, _ = self.counterfactual_env.reset(seed=int(self.rng.integers(2**31)))
-            total, done = np.zeros(self.model.utility.n_features), False
+            total, done = np.zeros(self.model.utility.n_features + 1), False
             while not done:
                 action, _ = self.model.predict(observation, deterministic=False)
                 observation, _, terminated, truncated, info = self.counterfactual_env.step(action)
-                total += info["preference_features"]
+                total[0] += info["task_reward"]
+                total[1:] += info["preference_features"]
                 done = terminated or truncated
             episodes.append(total)
         return np.stack(episodes)
@@ -380,7 +382,8 @@ class UtilityInference(BaseCallback):
         assert self.running is not None
         model = self.model
         for i, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"])):
-            self.running[i] += info["preference_features"]
+            self.running[i, 0] += info["task_reward"]
+            self.running[i, 1:] += info["preference_features"]
             if done:
                 model.utility_episodes.append(self.running[i].tolist())
                 self.running[i] = 0.0
@@ -399,6 +402,7 @@ class UtilityInference(BaseCallback):
                 self.logger.record("utility/acceptance", report.acceptance)
                 self.logger.record("utility/spread", report.spread)
                 self.logger.record("utility/seconds", report.seconds)
+                self.logger.record("utility/task_component", float(report.direction[0]))
         gate = float(np.mean(self.model.recent_successes)) if self.model.recent_successes else 0.0
         self.training_env.env_method("set_preference_estimate", utility.reward_weights(self.model.preference_scale), gate)
         self.model.success_gate = gate

@@ -1,4 +1,7 @@
-"""``sb3-humanaware``: train, eval, table, plot, video and sweep (see ``sb3-humanaware <command> --help``)."""
+"""``sb3-humanaware``: train, run (train + eval + plots), eval, table, plot, video and sweep.
+
+See ``sb3-humanaware <command> --help``.
+"""
 from __future__ import annotations
 
 import argparse
@@ -37,6 +40,9 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--name", default="", help="the method's label in tables and plots (default: the algo)")
     parser.add_argument("--params", nargs="*", default=[], metavar="KEY:VALUE", help="hyperparameter overrides")
     parser.add_argument("--runs", default="runs", help="root folder of all runs (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--save-freq", type=int, default=50_000, help="checkpoint every N steps")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _spec(args: argparse.Namespace, seed: int) -> RunSpec:
@@ -47,6 +53,18 @@ def _spec(args: argparse.Namespace, seed: int) -> RunSpec:
 def _train(args: argparse.Namespace) -> None:
     folder = train_run(_spec(args, args.seed), args.runs, save_freq=args.save_freq, progress=not args.no_progress)
     print(f"run folder: {folder}")
+
+
+def _run(args: argparse.Namespace) -> None:
+    from sb3_humanaware import plots
+
+    folder = train_run(_spec(args, args.seed), args.runs, save_freq=args.save_freq, progress=not args.no_progress)
+    record = evaluate_run(folder, episodes=args.episodes)
+    print(f"\n{args.algo} on {args.env} ({args.setting}), {args.episodes} evaluation episodes with the co-trained person:\n")
+    print(summary_markdown({key: tuple(value) for key, value in record["summary"].items()}))
+    print(f"learning curves: {plots.learning_curves(folder, folder / 'curves.png')}")
+    if args.algo == "humanaware_ppo" and _params(args.params).get("utility", True):
+        print(f"preference estimate: {plots.weight_trajectory(folder, folder / 'weights.png')}")
 
 
 def _eval(args: argparse.Namespace) -> None:
@@ -105,10 +123,12 @@ def parser() -> argparse.ArgumentParser:
 
     train = commands.add_parser("train", help="train one run through rl_zoo3 (resumes an interrupted one)")
     _run_arguments(train)
-    train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--save-freq", type=int, default=50_000, help="checkpoint every N steps")
-    train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(handler=_train)
+
+    run = commands.add_parser("run", help="train, evaluate and plot one run (the README's main job)")
+    _run_arguments(run)
+    run.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
+    run.set_defaults(handler=_run)
 
     evaluate = commands.add_parser("eval", help="evaluate a run's final model: the paper's columns, mean ± 95%% CI")
     evaluate.add_argument("run", help="a run folder (printed by train)")

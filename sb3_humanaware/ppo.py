@@ -87,7 +87,7 @@ class HumanAwarePPO(PPO):
     :param counterfactual_episodes: counterfactual episodes per inference.
     :param merge_ratio: γ, the weight of the previous belief when merging (0, 0.1, 0.3, 0.5, …).
     :param rationality: β of the Boltzmann-rational person in the likelihood.
-    :param preference_scale: c in the estimated reward gate · c · (ŵ/s)·φ_t.
+    :param preference_scale: c in the estimated reward gate · c · ŵ·φ_t (ŵ is estimated in task-reward units).
     :param success_gate_episodes: the gate is the success rate of this many latest training episodes.
     :param archive_size: earlier episodes kept as the likelihood's alternatives in archive mode.
     :param n_envs: envs to make when ``env`` is an id.
@@ -131,7 +131,7 @@ class HumanAwarePPO(PPO):
         counterfactual_episodes: int = 10,
         merge_ratio: float = 0.3,
         rationality: float = 1.0,
-        preference_scale: float = 10.0,
+        preference_scale: float = 1.0,
         success_gate_episodes: int = 20,
         archive_size: int = 300,
         n_envs: int = 1,

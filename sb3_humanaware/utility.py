@@ -1,14 +1,20 @@
 """The utility module: a posterior over the person's preference weights, inferred from episodes alone.
 
-**Data.** One feature vector per episode, Φ(ξ) = Σ_t φ_t (the five raw per-step preference features
-of ``info["preference_features"]``, all ≤ 0). Each dimension is divided by a scale s_i, the standard
-deviation of Φ_i over the first batch of episodes in which it varies, then frozen: β means the same
-all run long and no feature dominates by its units (Newtons against particle counts).
+**Data.** One record per episode, Ψ(ξ) = [R(ξ), Φ(ξ)]: the episode's task return R (the task reward is
+shared by robot and person and known to the robot) and Φ = Σ_t φ_t, the five raw per-step preference
+features of ``info["preference_features"]`` (all ≤ 0). Each dimension is divided by a scale s_i, the
+standard deviation over the first batch of episodes in which it varies, then frozen: β means the same all
+run long and no feature dominates by its units (Newtons against particle counts).
 
-**Likelihood** (the contrastive DemPref / MaxEnt form, method.md §6.4 b). The person is Boltzmann-rational
-with unknown unit direction u (in scaled units)::
+**Likelihood** (the contrastive DemPref / MaxEnt form, method.md §6.4 b). The person's utility is its own
+reward, task + preference, R + w·Φ, so in scaled units it is Boltzmann-rational along a unit direction
+v = [v_R, v_Φ] ∝ [s_R, w ⊙ s_Φ] with v_R > 0::
 
-    log p(D | u) = Σ_{ξ ∈ D} [ β·u·Φ̃(ξ) − log Σ_{ξ' ∈ A ∪ {ξ}} exp(β·u·Φ̃(ξ')) ],   Φ̃ = Φ / s
+    log p(D | v) = Σ_{ξ ∈ D} [ β·v·Ψ̃(ξ) − log Σ_{ξ' ∈ A ∪ {ξ}} exp(β·v·Ψ̃(ξ')) ],   Ψ̃ = Ψ / s
+
+The task dimension matters: a person who moves towards the spoon gets more food *and* more
+particle-velocity penalty; without R in the model that trade reads as "the person likes the penalty".
+It also fixes the scale: w = (v_Φ / s_Φ) · (s_R / v_R), in task-reward units.
 
 - demonstrations D: the episodes since the last inference (the latest ones, with the real person);
 - alternatives A, one of two sets (``UtilityInference(alternatives=...)``):
@@ -26,7 +32,7 @@ with unknown unit direction u (in scaled units)::
   Either way the contrast cancels the features' common offset (all are ≤ 0), which made the unnormalised
   DemPref term favour "the person likes penalties"; no abs() is needed.
 
-**Prior and sampler.** Uniform on the unit sphere; Metropolis–Hastings in NumPy with several vectorised
+**Prior and sampler.** Uniform on the half sphere v_R > 0 (the person values the task); Metropolis–Hastings in NumPy with several vectorised
 chains, a Gaussian step renormalised onto the sphere (symmetric), the step size tuned during burn-in
 towards 30 % acceptance, then thinning. ŵ = the normalised mean of the samples.
 
@@ -37,8 +43,9 @@ code averaged samples row by row with α on the *new* samples; its α correspond
 row-wise average is not a mixture.)
 
 **Reward.** The robot's estimated preference weights on raw per-step features are
-``scale · u / s`` (:meth:`PreferencePosterior.reward_weights`); the sphere fixes only the direction, so
-``scale`` is a hyperparameter. The true weights never enter this module.
+``scale · (v_Φ / s_Φ) · (s_R / v_R)`` (:meth:`PreferencePosterior.reward_weights`), in task-reward units;
+``scale`` (default 1) remains a hyperparameter to strengthen or soften the term. The true weights never
+enter this module.
 """
 from __future__ import annotations
 
@@ -88,19 +95,21 @@ def sample_sphere_posterior(
     rng: np.random.Generator,
     settings: SamplerSettings = SamplerSettings(),
 ) -> tuple[np.ndarray, float]:
-    """Samples of u on the unit sphere from the contrastive likelihood with a uniform prior.
+    """Samples of v on the half sphere v_0 > 0 from the contrastive likelihood with a uniform prior.
 
     :return: ``(n_samples, n)`` unit samples and the post-burn-in acceptance rate.
     """
     n = demonstrations.shape[1]
     chains = _normalise(rng.standard_normal((settings.n_chains, n)))
+    chains[:, 0] = np.abs(chains[:, 0])  # the half sphere v_0 > 0
     density = log_likelihood(chains, demonstrations, alternatives, rationality)
     step = np.full((settings.n_chains, 1), settings.proposal_std)
     per_chain = -(-settings.n_samples // settings.n_chains)
     kept, accepted, proposed = [], 0, 0
     for i in range(settings.burn_in + per_chain * settings.thin):
         proposal = _normalise(chains + step * rng.standard_normal(chains.shape))
-        proposal_density = log_likelihood(proposal, demonstrations, alternatives, rationality)
+        proposal_density = np.where(proposal[:, 0] > 0, log_likelihood(proposal, demonstrations, alternatives, rationality),
+                                    -np.inf)
         accept = np.log(rng.random(settings.n_chains)) < proposal_density - density
         chains[accept], density[accept] = proposal[accept], proposal_density[accept]
         if i < settings.burn_in:
@@ -136,9 +145,11 @@ class InferenceReport:
 
 
 class PreferencePosterior:
-    """The posterior over the person's preference direction, updated from batches of episode features.
+    """The posterior over the person's utility direction, updated from batches of episode records.
 
-    :param n_features: number of preference features.
+    Episode records are rows ``[task return, Φ_1, …, Φ_n]`` (raw).
+
+    :param n_features: number of preference features n.
     :param rationality: β of the Boltzmann-rational person.
     :param merge_ratio: γ, the weight on the previous belief (0 … 1).
     :param archive_size: how many earlier episodes serve as alternatives in archive mode.
@@ -167,9 +178,9 @@ class PreferencePosterior:
         self.archive_size = archive_size
         self.sampler = sampler
         self.rng = np.random.default_rng(seed)
-        self.scales = np.full(n_features, np.nan)
-        self.archive = np.zeros((0, n_features))
-        self.samples = np.zeros((0, n_features))
+        self.scales = np.full(n_features + 1, np.nan)
+        self.archive = np.zeros((0, n_features + 1))
+        self.samples = np.zeros((0, n_features + 1))
         self.n_updates = 0
 
     @property
@@ -177,14 +188,20 @@ class PreferencePosterior:
         return len(self.samples) > 0
 
     def direction(self) -> np.ndarray:
-        """ŵ in scaled units: the normalised mean of the samples (zeros before the first inference)."""
+        """v̂ = [v_R, v_Φ] in scaled units: the normalised mean of the samples (zeros before the first inference)."""
         if not self.has_estimate:
-            return np.zeros(self.n_features)
+            return np.zeros(self.n_features + 1)
         return _normalise(self.samples.mean(axis=0))
 
     def reward_weights(self, scale: float) -> np.ndarray:
-        """Weights on raw per-step features: ``scale · ŵ / s`` (features without a scale yet get 0)."""
-        return scale * np.nan_to_num(self.direction() / self.scales)
+        """Weights ŵ on raw per-step features, in task-reward units: ``scale · (v_Φ / s_Φ) · (s_R / v_R)``.
+
+        Zeros before the first inference; features without a scale yet get 0.
+        """
+        direction = self.direction()
+        if direction[0] <= 0 or not np.isfinite(self.scales[0]):
+            return np.zeros(self.n_features)
+        return scale * np.nan_to_num(direction[1:] / self.scales[1:]) * self.scales[0] / direction[0]
 
     def raw_direction(self) -> np.ndarray:
         """The estimate as a unit vector of raw-feature weights (comparable with the true weights' direction)."""
@@ -193,14 +210,14 @@ class PreferencePosterior:
         return weights / norm if norm > 0 else weights
 
     def scaled(self, features: np.ndarray) -> np.ndarray:
-        """Φ / s, with 0 for features that have no scale yet."""
+        """Ψ / s, with 0 for dimensions that have no scale yet."""
         return np.nan_to_num(features / self.scales)
 
     def update(self, episode_features: np.ndarray, alternatives: np.ndarray | None = None) -> InferenceReport | None:
-        """Infer from the latest episodes (``(D, n)`` raw Φ) against alternatives, and merge.
+        """Infer from the latest episodes against alternatives, and merge.
 
-        :param episode_features: the demonstrations.
-        :param alternatives: ``(A, n)`` raw Φ of counterfactual episodes; None: use the archive of earlier
+        :param episode_features: the demonstrations, ``(D, n + 1)`` raw records [task return, Φ].
+        :param alternatives: ``(A, n + 1)`` records of counterfactual episodes; None: use the archive of earlier
             demonstrations, then add these to it.
         :return: the report, or None when there were no alternatives yet (in archive mode the first batch only
             sets scales and fills the archive).
@@ -229,8 +246,9 @@ class PreferencePosterior:
 
     def _check(self, episode_features: np.ndarray) -> np.ndarray:
         features = np.asarray(episode_features, dtype=np.float64)
-        if features.ndim != 2 or features.shape[1] != self.n_features or len(features) == 0:
-            raise ValueError(f"episode features must have shape (episodes > 0, {self.n_features}), got {features.shape}")
+        if features.ndim != 2 or features.shape[1] != self.n_features + 1 or len(features) == 0:
+            raise ValueError(f"episode features must have shape (episodes > 0, 1 + {self.n_features}): "
+                             f"[task return, features], got {features.shape}")
         if not np.all(np.isfinite(features)):
             raise ValueError("episode features must be finite")
         return features
@@ -281,14 +299,16 @@ def synthetic_demonstrations(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Episodes of a Boltzmann-rational person with known raw weights, for testing the inference.
 
-    Candidate episodes have raw features Φ = −s ⊙ |z| (z standard normal, so all ≤ 0 with scale s);
-    the person picks each demonstration from the candidates with probability ∝ exp(β · ŵ·Φ̃), where ŵ is
-    the unit direction of the true weights in scaled units (w ⊙ s).
+    Candidate episodes have a task return R = s_R·z_0 and raw features Φ = −s_Φ ⊙ |z| (z standard normal);
+    the person picks each demonstration from the candidates with probability ∝ exp(β · v·Ψ̃), v the unit
+    direction of its utility R + w·Φ in scaled units (∝ [s_R, w ⊙ s_Φ]).
 
-    :return: (demonstrations ``(D, n)``, alternatives ``(A, n)``), raw features.
+    :param scales: ``[s_R, s_Φ…]``.
+    :return: (demonstrations ``(D, n + 1)``, alternatives ``(A, n + 1)``), raw records [task return, Φ].
     """
-    candidates = -scales * np.abs(rng.standard_normal((n_alternatives, len(scales))))
-    direction = _normalise(np.asarray(true_weights) * scales)
+    z = rng.standard_normal((n_alternatives, len(scales)))
+    candidates = np.column_stack([scales[0] * z[:, 0], -scales[1:] * np.abs(z[:, 1:])])
+    direction = _normalise(np.concatenate([[scales[0]], np.asarray(true_weights) * scales[1:]]))
     utility = rationality * (candidates / scales) @ direction
     probability = np.exp(utility - utility.max())
     probability /= probability.sum()

@@ -76,9 +76,10 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     cli.main(["train", "--algo", "ppo", "--timesteps", "600", "--runs", runs, "--save-freq", "200", "--no-progress",
               "--params", *TINY])
     assert final_model(folder).parent.name.endswith("_2") and latest_checkpoint(folder)[1] == 600
-    cli.main(["train", "--algo", "humanaware_ppo", "--timesteps", "800", "--runs", runs, "--no-progress",
+    cli.main(["run", "--algo", "humanaware_ppo", "--timesteps", "800", "--runs", runs, "--no-progress", "--episodes", "1",
               "--params", *TINY, "anticipation_interval:1", "utility_interval:1", "counterfactual_episodes:1"])
     ours = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    assert (ours / "curves.png").is_file() and (ours / "weights.png").is_file()
     for run in (folder, ours):
         cli.main(["eval", str(run), "--episodes", "2", "--csv", str(run / "x.csv"), "--markdown", str(run / "x.md")])
         record = json.loads((run / "eval.json").read_text())

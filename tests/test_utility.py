@@ -8,16 +8,17 @@ from humanaware_envs.preferences import PREFERENCE_SETTINGS
 from sb3_humanaware import PreferencePosterior
 from sb3_humanaware.utility import log_likelihood, merge_samples, synthetic_demonstrations
 
-# per-episode feature scales of the order the envs give (speed sums, Newtons, counts)
-SCALES = np.array([20.0, 5.0, 10.0, 2.0, 1.0])
+# per-episode scales: the task return (nearly the same in every candidate, so the choice turns on the
+# preferences), then speed sums, Newtons, counts of the order the envs give
+SCALES = np.array([1.0, 20.0, 5.0, 10.0, 2.0, 1.0])
+BETA = 5.0
 
 
 def _posterior_after(weights, seed: int = 0, **kwargs) -> PreferencePosterior:
     rng = np.random.default_rng(seed)
-    demonstrations, alternatives = synthetic_demonstrations(np.asarray(weights), SCALES, 100, 300, 3.0, rng)
-    posterior = PreferencePosterior(5, rationality=3.0, merge_ratio=0.0, seed=seed, **kwargs)
-    assert posterior.update(alternatives) is None  # first batch: scales and archive only
-    assert posterior.update(demonstrations) is not None
+    demonstrations, alternatives = synthetic_demonstrations(np.asarray(weights), SCALES, 200, 500, BETA, rng)
+    posterior = PreferencePosterior(5, rationality=BETA, merge_ratio=0.0, seed=seed, **kwargs)
+    assert posterior.update(demonstrations, alternatives) is not None
     return posterior
 
 
@@ -26,6 +27,17 @@ def test_posterior_mean_recovers_each_named_settings_direction(setting):
     weights = np.asarray(PREFERENCE_SETTINGS[setting])
     estimate = _posterior_after(weights).raw_direction()
     assert estimate @ weights / np.linalg.norm(weights) >= 0.9
+
+
+def test_estimate_is_in_task_reward_units_and_the_archive_mode_waits_for_a_second_batch():
+    weights = np.asarray(PREFERENCE_SETTINGS["setting2"])
+    posterior = _posterior_after(weights)
+    estimate = posterior.reward_weights(1.0)
+    assert np.argmax(estimate) == np.argmax(weights)
+    assert 0.2 < np.linalg.norm(estimate) / np.linalg.norm(weights) < 5.0  # the scale is identified, roughly
+    archive = PreferencePosterior(5, seed=0)
+    demonstrations, alternatives = synthetic_demonstrations(weights, SCALES, 50, 300, 3.0, np.random.default_rng(0))
+    assert archive.update(alternatives) is None and archive.update(demonstrations) is not None
 
 
 def test_likelihood_prefers_the_direction_the_demonstrations_do_better_on():
@@ -40,7 +52,7 @@ def test_samples_are_unit_vectors_and_a_resample_is_reproducible():
     first, second = _posterior_after(PREFERENCE_SETTINGS["setting1"]), _posterior_after(PREFERENCE_SETTINGS["setting1"])
     np.testing.assert_allclose(np.linalg.norm(first.samples, axis=1), 1.0)
     np.testing.assert_array_equal(first.samples, second.samples)
-    assert first.samples.shape == (2000, 5)
+    assert first.samples.shape == (2000, 6)  # [task, five features]
 
 
 @pytest.mark.parametrize("ratio", [0.0, 0.1, 0.3, 0.5, 1.0])
@@ -64,25 +76,25 @@ def test_merging_pulls_the_estimate_towards_the_previous_belief():
 
 def test_state_dict_round_trip_restores_samples_archive_scales_and_the_random_stream():
     posterior = _posterior_after(PREFERENCE_SETTINGS["setting0"])
-    restored = PreferencePosterior(5, rationality=3.0, merge_ratio=0.0, seed=123)
+    restored = PreferencePosterior(5, rationality=BETA, merge_ratio=0.0, seed=123)
     restored.load_state_dict(posterior.state_dict())
     np.testing.assert_array_equal(restored.samples, posterior.samples)
     np.testing.assert_array_equal(restored.scales, posterior.scales)
-    batch, _ = synthetic_demonstrations(np.ones(5), SCALES, 50, 300, 3.0, np.random.default_rng(5))
-    posterior.update(batch)
-    restored.update(batch)
+    batch, alternatives = synthetic_demonstrations(np.ones(5), SCALES, 50, 300, 3.0, np.random.default_rng(5))
+    posterior.update(batch, alternatives)
+    restored.update(batch, alternatives)
     np.testing.assert_array_equal(restored.samples, posterior.samples)
     with pytest.raises(KeyError, match="archive"):
         restored.load_state_dict({"samples": posterior.state_dict()["samples"]})
 
 
 def test_a_feature_that_never_varies_gets_no_weight_until_it_does():
-    posterior = PreferencePosterior(3, seed=0)
+    posterior = PreferencePosterior(2, seed=0)
     rng = np.random.default_rng(0)
-    posterior.update(np.column_stack([-rng.random(40), -rng.random(40), np.zeros(40)]))
-    posterior.update(np.column_stack([-rng.random(40), -rng.random(40), np.zeros(40)]))
-    assert np.isnan(posterior.scales[2]) and posterior.reward_weights(10.0)[2] == 0.0
-    posterior.update(np.column_stack([-rng.random(40), -rng.random(40), -rng.random(40)]))
+    batch = lambda last: np.column_stack([rng.normal(size=40), -rng.random(40), last])  # noqa: E731
+    posterior.update(batch(np.zeros(40)), batch(np.zeros(40)))
+    assert np.isnan(posterior.scales[2]) and posterior.reward_weights(10.0)[1] == 0.0
+    posterior.update(batch(-rng.random(40)), batch(-rng.random(40)))
     assert np.isfinite(posterior.scales[2])
 
 
@@ -97,7 +109,7 @@ def test_bad_settings_are_named(kwargs, message):
 def test_bad_episode_features_are_rejected_before_touching_the_state():
     posterior = _posterior_after(PREFERENCE_SETTINGS["setting0"])
     samples = posterior.samples.copy()
-    for bad in (np.zeros((4, 3)), np.zeros((0, 5)), np.full((4, 5), np.nan)):
+    for bad in (np.zeros((4, 5)), np.zeros((0, 6)), np.full((4, 6), np.nan)):
         with pytest.raises(ValueError, match="episode features"):
             posterior.update(bad)
     np.testing.assert_array_equal(posterior.samples, samples)

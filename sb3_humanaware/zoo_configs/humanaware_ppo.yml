@@ -22,7 +22,7 @@ default: &defaults
   utility_interval: 5
   merge_ratio: 0.3
   rationality: 1.0
-  preference_scale: 10.0
+  preference_scale: 1.0
   env_kwargs:
     preference: setting1
   env_wrapper:

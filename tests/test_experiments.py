@@ -13,6 +13,7 @@ from sb3_humanaware import cli, zoo
 from sb3_humanaware.configs import ALGORITHMS, CONFIG_DIR, ConfigError, load_entry, load_file
 from sb3_humanaware.evaluation import mean_ci
 from sb3_humanaware.runs import RunSpec, final_model, latest_checkpoint, train_run
+from sb3_humanaware.sweep import grid
 from sb3_humanaware.tables import make_table
 
 ENV = "humanaware/FeedingSawyer-v0"
@@ -110,8 +111,14 @@ def test_table_marks_never_completed_tasks_and_rejects_unknown_tables():
         make_table(7, records)
 
 
+def test_sweep_grid_covers_every_combination():
+    specs = grid(["ppo", "humanaware_ppo"], [ENV], ["setting0", "setting1"], [0, 1, 2], 1000, {"n_steps": 200})
+    assert len({(s.algo, s.setting, s.seed) for s in specs}) == len(specs) == 12
+    assert all(s.params == {"n_steps": 200} and s.timesteps == 1000 for s in specs)
+
+
 def test_sweep_runs_train_and_eval_jobs_on_a_local_ray(tmp_path):
-    cli.main(["sweep", "--algos", "ppo", "--seeds", "0", "1", "--timesteps", "200", "--episodes", "1",
-              "--runs", str(tmp_path), "--num-cpus", "2", "--params", *TINY])
+    cli.main(["sweep", "--algos", "ppo", "--seeds", "3", "--timesteps", "200", "--episodes", "1",
+              "--runs", str(tmp_path), "--num-cpus", "1", "--params", *TINY])
     evaluated = sorted(tmp_path.glob("ppo/*/setting1/seed*/eval.json"))
-    assert [p.parent.name for p in evaluated] == ["seed0", "seed1"]
+    assert [p.parent.name for p in evaluated] == ["seed3"]

@@ -86,6 +86,8 @@ class HumanAwarePPO(PPO):
         ``"archive"`` (earlier training episodes); see :mod:`sb3_humanaware.utility`.
     :param counterfactual_episodes: counterfactual episodes per inference.
     :param merge_ratio: γ, the weight of the previous belief when merging (0, 0.1, 0.3, 0.5, …).
+    :param preference_prior: ``"nonnegative"`` (the person's weights are ≥ 0: the features are costs) or
+        ``"half"`` (weights of either sign); see :mod:`sb3_humanaware.utility`.
     :param rationality: β of the Boltzmann-rational person in the likelihood.
     :param preference_scale: c in the estimated reward gate · c · ŵ·φ_t (ŵ is estimated in task-reward units).
     :param success_gate_episodes: the gate is the success rate of this many latest training episodes.
@@ -130,6 +132,7 @@ class HumanAwarePPO(PPO):
         alternatives: str = "counterfactual",
         counterfactual_episodes: int = 10,
         merge_ratio: float = 0.3,
+        preference_prior: str = "nonnegative",
         rationality: float = 1.0,
         preference_scale: float = 1.0,
         success_gate_episodes: int = 20,
@@ -173,6 +176,7 @@ class HumanAwarePPO(PPO):
         self.anticipation_learning_rate, self.anticipation_batch_size = anticipation_learning_rate, anticipation_batch_size
         self.anticipation_windows = anticipation_windows
         self.utility_interval, self.merge_ratio, self.rationality = utility_interval, merge_ratio, rationality
+        self.preference_prior = preference_prior
         self.preference_scale, self.success_gate_episodes = preference_scale, success_gate_episodes
         self.archive_size = archive_size
         self.alternatives, self.counterfactual_episodes = alternatives, counterfactual_episodes
@@ -226,7 +230,7 @@ class HumanAwarePPO(PPO):
             self.policy.attach_predictor(self.anticipation_model)
         self.utility = PreferencePosterior(
             len(self.preference_feature_names), rationality=self.rationality, merge_ratio=self.merge_ratio,
-            archive_size=self.archive_size, seed=self.seed,
+            archive_size=self.archive_size, prior=self.preference_prior, seed=self.seed,
         )
         self.human_learner: PPO | None = None
         if self.human_spec is not None:

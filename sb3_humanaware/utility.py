@@ -32,7 +32,9 @@ It also fixes the scale: w = (v_Φ / s_Φ) · (s_R / v_R), in task-reward units.
   Either way the contrast cancels the features' common offset (all are ≤ 0), which made the unnormalised
   DemPref term favour "the person likes penalties"; no abs() is needed.
 
-**Prior and sampler.** Uniform on the half sphere v_R > 0 (the person values the task); Metropolis–Hastings in NumPy with several vectorised
+**Prior and sampler.** Uniform on the part of the sphere allowed by ``prior``: ``"nonnegative"`` (default)
+v ≥ 0 in every dimension — every feature is a cost (φ ≤ 0) that the person may weigh from 0 up, never
+enjoy, and the task is valued; ``"half"`` only v_R > 0 (weights of either sign). Metropolis–Hastings in NumPy with several vectorised
 chains, a Gaussian step renormalised onto the sphere (symmetric), the step size tuned during burn-in
 towards 30 % acceptance, then thinning. ŵ = the normalised mean of the samples.
 
@@ -94,21 +96,24 @@ def sample_sphere_posterior(
     rationality: float,
     rng: np.random.Generator,
     settings: SamplerSettings = SamplerSettings(),
+    prior: str = "nonnegative",
 ) -> tuple[np.ndarray, float]:
-    """Samples of v on the half sphere v_0 > 0 from the contrastive likelihood with a uniform prior.
+    """Samples of v from the contrastive likelihood with a uniform prior on the half sphere v_0 > 0 (``prior="half"``)
+    or on its non-negative part (``prior="nonnegative"``).
 
     :return: ``(n_samples, n)`` unit samples and the post-burn-in acceptance rate.
     """
     n = demonstrations.shape[1]
     chains = _normalise(rng.standard_normal((settings.n_chains, n)))
-    chains[:, 0] = np.abs(chains[:, 0])  # the half sphere v_0 > 0
+    allowed = _PRIORS[prior]
+    chains = np.abs(chains) if prior == "nonnegative" else np.column_stack([np.abs(chains[:, 0]), chains[:, 1:]])
     density = log_likelihood(chains, demonstrations, alternatives, rationality)
     step = np.full((settings.n_chains, 1), settings.proposal_std)
     per_chain = -(-settings.n_samples // settings.n_chains)
     kept, accepted, proposed = [], 0, 0
     for i in range(settings.burn_in + per_chain * settings.thin):
         proposal = _normalise(chains + step * rng.standard_normal(chains.shape))
-        proposal_density = np.where(proposal[:, 0] > 0, log_likelihood(proposal, demonstrations, alternatives, rationality),
+        proposal_density = np.where(allowed(proposal), log_likelihood(proposal, demonstrations, alternatives, rationality),
                                     -np.inf)
         accept = np.log(rng.random(settings.n_chains)) < proposal_density - density
         chains[accept], density[accept] = proposal[accept], proposal_density[accept]
@@ -120,6 +125,13 @@ def sample_sphere_posterior(
             kept.append(chains.copy())
     samples = np.concatenate(kept)[: settings.n_samples]
     return samples, accepted / max(proposed, 1)
+
+
+_PRIORS = {
+    "nonnegative": lambda v: np.all(v >= 0, axis=1) & (v[:, 0] > 0),
+    "half": lambda v: v[:, 0] > 0,
+}
+PRIORS = tuple(_PRIORS)
 
 
 def merge_samples(previous: np.ndarray | None, new: np.ndarray, merge_ratio: float, rng: np.random.Generator) -> np.ndarray:
@@ -153,6 +165,7 @@ class PreferencePosterior:
     :param rationality: β of the Boltzmann-rational person.
     :param merge_ratio: γ, the weight on the previous belief (0 … 1).
     :param archive_size: how many earlier episodes serve as alternatives in archive mode.
+    :param prior: ``"nonnegative"`` (weights ≥ 0) or ``"half"`` (any sign; the task weight > 0).
     :param sampler: MCMC settings.
     :param seed: seed of the sampler's and the merge's random numbers.
     """
@@ -163,9 +176,12 @@ class PreferencePosterior:
         rationality: float = 1.0,
         merge_ratio: float = 0.3,
         archive_size: int = 300,
+        prior: str = "nonnegative",
         sampler: SamplerSettings = SamplerSettings(),
         seed: int | None = None,
     ) -> None:
+        if prior not in _PRIORS:
+            raise ValueError(f"unknown prior {prior!r}; valid: {list(_PRIORS)}")
         if not 0.0 <= merge_ratio <= 1.0:
             raise ValueError(f"merge_ratio must be in [0, 1] (the weight on the previous belief), got {merge_ratio}")
         if rationality <= 0:
@@ -176,6 +192,7 @@ class PreferencePosterior:
         self.rationality = rationality
         self.merge_ratio = merge_ratio
         self.archive_size = archive_size
+        self.prior = prior
         self.sampler = sampler
         self.rng = np.random.default_rng(seed)
         self.scales = np.full(n_features + 1, np.nan)
@@ -232,7 +249,7 @@ class PreferencePosterior:
         if len(candidates):
             start = time.perf_counter()
             new, acceptance = sample_sphere_posterior(
-                self.scaled(features), self.scaled(candidates), self.rationality, self.rng, self.sampler
+                self.scaled(features), self.scaled(candidates), self.rationality, self.rng, self.sampler, self.prior
             )
             self.samples = merge_samples(self.samples, new, self.merge_ratio, self.rng)
             self.n_updates += 1

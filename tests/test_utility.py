@@ -113,3 +113,19 @@ def test_bad_episode_features_are_rejected_before_touching_the_state():
         with pytest.raises(ValueError, match="episode features"):
             posterior.update(bad)
     np.testing.assert_array_equal(posterior.samples, samples)
+
+
+def test_the_nonnegative_prior_never_rewards_a_penalty_and_the_half_prior_can():
+    rng = np.random.default_rng(0)
+    alternatives = np.column_stack([rng.normal(size=200), -rng.random((200, 2))])
+    demonstrations = alternatives.copy()
+    demonstrations[:, 1] -= 1.0  # the demonstrations are worse on feature 1
+    weights = {}
+    for prior in ("nonnegative", "half"):
+        posterior = PreferencePosterior(2, rationality=3.0, prior=prior, seed=0)
+        posterior.update(demonstrations, alternatives)
+        assert np.all(posterior.samples[:, 0] > 0)
+        weights[prior] = posterior.reward_weights(1.0)
+    assert np.all(weights["nonnegative"] >= 0) and weights["half"][0] < 0
+    with pytest.raises(ValueError, match="nonnegative"):
+        PreferencePosterior(2, prior="positive")

@@ -21,6 +21,7 @@ default: &defaults
   anticipation_interval: 5
   utility_interval: 5
   merge_ratio: 0.3
+  preference_prior: nonnegative
   rationality: 1.0
   preference_scale: 1.0
   env_kwargs:

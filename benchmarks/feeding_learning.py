@@ -5,7 +5,8 @@ PPO on the misaligned reward (task only, the robot's own observation); ``--algo 
 HumanAwarePPO (anticipation + utility). Both share the robot's PPO settings (:data:`ROBOT_PPO_KWARGS`),
 one env, and the person co-trained with the method's settings. The run writes TensorBoard logs, a
 ``0.monitor.csv`` with every training episode's metrics, checkpoints, the final models, and
-``summary.json``: the metrics of the last 100 training episodes and of 30 evaluation episodes.
+``summary.json``: the metrics of the last 100 training episodes and of 20 evaluation episodes (sampled
+actions, seeds 1000…, the co-trained person; ``--evaluate-only`` evaluates a saved run again).
 Results go into docs/benchmarks.md.
 """
 from __future__ import annotations
@@ -23,7 +24,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, HumanCoTraining, HumanInTheLoop
+from sb3_humanaware import EPISODE_METRIC_KEYS, HumanAwarePPO, HumanCoTraining, HumanInTheLoop
+from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, summarise
 
 ENV_ID = "humanaware/FeedingSawyer-v0"
 #: The robot's PPO settings for both algorithms: 4000-step rollouts as the method, SB3 minibatches.
@@ -55,20 +57,27 @@ def build(algo: str, out: Path, seed: int):
                            monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
         model = PPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, **ROBOT_PPO_KWARGS)
         return model, CallbackList([HumanCoTraining(save_path=out / "human.zip"), checkpoints])
-    from sb3_humanaware import HumanAwarePPO
-
     env = make_vec_env(make_env("estimated", 10), n_envs=1, seed=seed, monitor_dir=str(out),
                        monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
     model = HumanAwarePPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, **ROBOT_PPO_KWARGS)
     return model, checkpoints
 
 
-def summarise(monitor: Path, last: int = 100) -> dict[str, float]:
+def training_summary(monitor: Path, last: int = 100) -> dict[str, float]:
     """Mean of each episode metric over the last ``last`` training episodes."""
     with monitor.open() as handle:
         handle.readline()  # Monitor's JSON header
         rows = list(csv.DictReader(handle))[-last:]
     return {key: float(np.mean([float(row[key]) for row in rows])) for key in ("r", *EPISODE_METRIC_KEYS)}
+
+
+def evaluate_saved(algo: str, out: Path, episodes: int) -> dict[str, list[float]]:
+    """The final model against its co-trained person: the paper's columns, mean and 95 % CI half-width."""
+    model_class = PPO if algo == "ppo" else HumanAwarePPO
+    model = model_class.load(out / "robot.zip", device="cpu")
+    human = model_human(model) or f"frozen:{out / 'human.zip'}"
+    env = evaluation_env(ENV_ID, "setting1", model, human)
+    return {key: list(value) for key, value in summarise(evaluate(model, env, episodes=episodes)).items()}
 
 
 def main() -> None:
@@ -77,8 +86,16 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=500_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--episodes", type=int, default=20, help="evaluation episodes after training")
+    parser.add_argument("--evaluate-only", action="store_true", help="evaluate the run saved in --out")
     args = parser.parse_args()
     th.set_num_threads(1)
+    if args.evaluate_only:
+        summary = json.loads((args.out / "summary.json").read_text())
+        summary["evaluation"] = evaluate_saved(args.algo, args.out, args.episodes)
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+        print(json.dumps(summary, indent=2))
+        return
     args.out.mkdir(parents=True, exist_ok=True)
     model, callback = build(args.algo, args.out, args.seed)
     start = time.perf_counter()
@@ -86,7 +103,8 @@ def main() -> None:
     wall = time.perf_counter() - start
     model.save(args.out / "robot.zip")
     summary = {"algo": args.algo, "steps": model.num_timesteps, "wall_s": wall,
-               "last_100_training_episodes": summarise(args.out / "0.monitor.csv")}
+               "last_100_training_episodes": training_summary(args.out / "0.monitor.csv"),
+               "evaluation": evaluate_saved(args.algo, args.out, args.episodes)}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
 

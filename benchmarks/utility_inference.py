@@ -3,7 +3,7 @@
 ``python benchmarks/utility_inference.py`` draws synthetic Boltzmann-rational episodes
 (:func:`~sb3_humanaware.utility.synthetic_demonstrations`: 200 demonstrations chosen from 500 candidate
 episodes with a task return and five features, β = 5, per-feature scales of the envs' order) for each named setting and several seeds, runs one
-posterior update with the default sampler (20 chains, 500 burn-in, thin 10, 2000 samples), and prints
+posterior update with the default sampler (40 chains, 300 burn-in, thin 10, 2000 samples, float32 likelihood), and prints
 cos(ŵ, w_true) and the wall time of the resample.
 """
 from __future__ import annotations

@@ -67,6 +67,7 @@ def log_likelihood(directions: np.ndarray, demonstrations: np.ndarray, alternati
     :param rationality: β.
     :return: ``(C,)`` log-likelihoods.
     """
+    directions = directions.astype(demonstrations.dtype, copy=False)
     demo = rationality * demonstrations @ directions.T  # (D, C)
     alt = rationality * alternatives @ directions.T  # (A, C)
     alt_max = alt.max(axis=0)
@@ -84,8 +85,8 @@ class SamplerSettings:
     every ``thin``-th step; ``proposal_std`` is the initial Gaussian step (tuned during burn-in)."""
 
     n_samples: int = 2000
-    n_chains: int = 20
-    burn_in: int = 500
+    n_chains: int = 40
+    burn_in: int = 300
     thin: int = 10
     proposal_std: float = 0.1
 
@@ -104,6 +105,7 @@ def sample_sphere_posterior(
     :return: ``(n_samples, n)`` unit samples and the post-burn-in acceptance rate.
     """
     n = demonstrations.shape[1]
+    demonstrations, alternatives = demonstrations.astype(np.float32), alternatives.astype(np.float32)  # 2x faster
     chains = _normalise(rng.standard_normal((settings.n_chains, n)))
     allowed = _PRIORS[prior]
     chains = np.abs(chains) if prior == "nonnegative" else np.column_stack([np.abs(chains[:, 0]), chains[:, 1:]])

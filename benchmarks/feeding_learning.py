@@ -1,4 +1,4 @@
-"""Does the robot learn?  A long training run on FeedingSawyer (setting1) with a co-trained person.
+"""Does the robot learn?  A long training run on FeedingSawyer (``--setting``, default setting1) with a co-trained person.
 
 ``python benchmarks/feeding_learning.py --algo ppo --steps 500000 --out runs/learning/ppo`` trains plain
 PPO on the misaligned reward (task only, the robot's own observation); ``--algo humanaware_ppo`` trains
@@ -20,11 +20,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch as th
+from humanaware_envs.preferences import resolve_preference_weights
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, HumanAwarePPO, HumanCoTraining, HumanInTheLoop
+from sb3_humanaware import EPISODE_METRIC_KEYS, HumanAwarePPO, HumanCoTraining, HumanInTheLoop, PreferencePosterior
 from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, summarise
 
 ENV_ID = "humanaware/FeedingSawyer-v0"
@@ -42,22 +43,22 @@ ROBOT_PPO_KWARGS = {
 }
 
 
-def make_env(reward_mode: str, history_length: int):
+def make_env(reward_mode: str, history_length: int, setting: str):
     def factory() -> gym.Env:
-        return HumanInTheLoop(gym.make(ENV_ID, preference="setting1"), human="co-trained",
+        return HumanInTheLoop(gym.make(ENV_ID, preference=setting), human="co-trained",
                               reward_mode=reward_mode, history_length=history_length)
     return factory
 
 
-def build(algo: str, out: Path, seed: int):
+def build(algo: str, out: Path, seed: int, setting: str):
     """The model and its callbacks."""
     checkpoints = CheckpointCallback(100_000, str(out / "checkpoints"), name_prefix="robot")
     if algo == "ppo":
-        env = make_vec_env(make_env("misaligned", 0), n_envs=1, seed=seed, monitor_dir=str(out),
+        env = make_vec_env(make_env("misaligned", 0, setting), n_envs=1, seed=seed, monitor_dir=str(out),
                            monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
         model = PPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, **ROBOT_PPO_KWARGS)
         return model, CallbackList([HumanCoTraining(save_path=out / "human.zip"), checkpoints])
-    env = make_vec_env(make_env("estimated", 10), n_envs=1, seed=seed, monitor_dir=str(out),
+    env = make_vec_env(make_env("estimated", 10, setting), n_envs=1, seed=seed, monitor_dir=str(out),
                        monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
     model = HumanAwarePPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, **ROBOT_PPO_KWARGS)
     return model, checkpoints
@@ -71,13 +72,29 @@ def training_summary(monitor: Path, last: int = 100) -> dict[str, float]:
     return {key: float(np.mean([float(row[key]) for row in rows])) for key in ("r", *EPISODE_METRIC_KEYS)}
 
 
-def evaluate_saved(algo: str, out: Path, episodes: int) -> dict[str, list[float]]:
+def evaluate_saved(algo: str, out: Path, episodes: int, setting: str) -> dict[str, list[float]]:
     """The final model against its co-trained person: the paper's columns, mean and 95 % CI half-width."""
     model_class = PPO if algo == "ppo" else HumanAwarePPO
     model = model_class.load(out / "robot.zip", device="cpu")
     human = model_human(model) or f"frozen:{out / 'human.zip'}"
-    env = evaluation_env(ENV_ID, "setting1", model, human)
+    env = evaluation_env(ENV_ID, setting, model, human)
     return {key: list(value) for key, value in summarise(evaluate(model, env, episodes=episodes)).items()}
+
+
+def preference_report(model: HumanAwarePPO, setting: str) -> dict[str, object]:
+    """cos(ŵ, w_true) of the posterior, and of the prior's mean under the same scales (what the prior alone gives)."""
+    utility = model.utility
+    true = resolve_preference_weights(setting, None)
+    prior = PreferencePosterior(utility.n_features, prior=utility.prior)
+    prior.scales = utility.scales
+    draws = np.abs(np.random.default_rng(0).standard_normal((100_000, utility.n_features + 1)))
+    if utility.prior == "half":
+        draws[:, 1:] *= np.random.default_rng(1).choice([-1.0, 1.0], size=draws[:, 1:].shape)
+    prior.samples = draws / np.linalg.norm(draws, axis=1, keepdims=True)
+    cos = lambda w: float(w @ true / np.linalg.norm(true))  # noqa: E731
+    return {"cos_posterior": cos(utility.raw_direction()), "cos_prior_mean": cos(prior.raw_direction()),
+            "w_hat_unit": utility.raw_direction().tolist(), "w_hat_task_units": utility.reward_weights(1.0).tolist(),
+            "updates": utility.n_updates}
 
 
 def main() -> None:
@@ -85,6 +102,7 @@ def main() -> None:
     parser.add_argument("--algo", choices=("ppo", "humanaware_ppo"), required=True)
     parser.add_argument("--steps", type=int, default=500_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--setting", default="setting1")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--episodes", type=int, default=20, help="evaluation episodes after training")
     parser.add_argument("--evaluate-only", action="store_true", help="evaluate the run saved in --out")
@@ -92,19 +110,23 @@ def main() -> None:
     th.set_num_threads(1)
     if args.evaluate_only:
         summary = json.loads((args.out / "summary.json").read_text())
-        summary["evaluation"] = evaluate_saved(args.algo, args.out, args.episodes)
+        summary["evaluation"] = evaluate_saved(args.algo, args.out, args.episodes, args.setting)
+        if args.algo == "humanaware_ppo":
+            summary["preference"] = preference_report(HumanAwarePPO.load(args.out / "robot.zip"), args.setting)
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
         print(json.dumps(summary, indent=2))
         return
     args.out.mkdir(parents=True, exist_ok=True)
-    model, callback = build(args.algo, args.out, args.seed)
+    model, callback = build(args.algo, args.out, args.seed, args.setting)
     start = time.perf_counter()
     model.learn(args.steps, callback=callback, progress_bar=False)
     wall = time.perf_counter() - start
     model.save(args.out / "robot.zip")
-    summary = {"algo": args.algo, "steps": model.num_timesteps, "wall_s": wall,
+    summary = {"algo": args.algo, "setting": args.setting, "steps": model.num_timesteps, "wall_s": wall,
                "last_100_training_episodes": training_summary(args.out / "0.monitor.csv"),
-               "evaluation": evaluate_saved(args.algo, args.out, args.episodes)}
+               "evaluation": evaluate_saved(args.algo, args.out, args.episodes, args.setting)}
+    if args.algo == "humanaware_ppo":
+        summary["preference"] = preference_report(model, args.setting)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
 

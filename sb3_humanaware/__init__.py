@@ -20,6 +20,7 @@ from sb3_humanaware.anticipation import MotionPredictor, make_predictor
 from sb3_humanaware.callbacks import AnticipationTraining, EpisodeMetrics, UtilityInference
 from sb3_humanaware.features import AnticipationExtractor
 from sb3_humanaware.layout import TASK_JOINTS, ObservationLayout, TaskJoints, task_joints
+from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.ppo import HumanAwarePPO
 from sb3_humanaware.utility import PreferencePosterior, SamplerSettings
@@ -53,6 +54,7 @@ __all__ = [
     "HumanInTheLoop",
     "HumanPolicy",
     "HumanTransition",
+    "MADDPG",
     "MotionPredictor",
     "ObservationLayout",
     "PreferencePosterior",

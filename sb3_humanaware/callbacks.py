@@ -269,7 +269,6 @@ class AnticipationTraining(BaseCallback):
         super().__init__(verbose)
         self.windows: deque[tuple[np.ndarray, np.ndarray]] = deque()
         self.pending = False
-        self.last_report: Any = None
 
     def _init_callback(self) -> None:
         self.windows = deque(maxlen=self.model.anticipation_interval)
@@ -302,7 +301,6 @@ class AnticipationTraining(BaseCallback):
             self.model.anticipation_model, self.model.anticipation_optimizer, windows, labels,
             epochs=self.model.anticipation_epochs, batch_size=self.model.anticipation_batch_size, generator=self.generator,
         )
-        self.last_report = report
         self.logger.record("anticipation/train_loss", report.train_loss)
         self.logger.record("anticipation/val_mse", report.val_mse)
         self.logger.record("anticipation/val_mse_constant_velocity", report.val_mse_constant_velocity)
@@ -312,6 +310,11 @@ class AnticipationTraining(BaseCallback):
 
 
 ALTERNATIVES = ("counterfactual", "archive")
+
+
+def _step_record(info: dict[str, Any]) -> np.ndarray:
+    """One step's share of an episode record [task return, Φ]: the task reward and the raw preference features."""
+    return np.concatenate([[info["task_reward"]], info["preference_features"]])
 
 
 class UtilityInference(BaseCallback):
@@ -367,8 +370,7 @@ class UtilityInference(BaseCallback):
             while not done:
                 action, _ = self.model.predict(observation, deterministic=False)
                 observation, _, terminated, truncated, info = self.counterfactual_env.step(action)
-                total[0] += info["task_reward"]
-                total[1:] += info["preference_features"]
+                total += _step_record(info)
                 done = terminated or truncated
             episodes.append(total)
         return np.stack(episodes)
@@ -382,8 +384,7 @@ class UtilityInference(BaseCallback):
         assert self.running is not None
         model = self.model
         for i, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"])):
-            self.running[i, 0] += info["task_reward"]
-            self.running[i, 1:] += info["preference_features"]
+            self.running[i] += _step_record(info)
             if done:
                 model.utility_episodes.append(self.running[i].tolist())
                 self.running[i] = 0.0

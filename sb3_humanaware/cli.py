@@ -13,7 +13,8 @@ from typing import Any
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware.configs import ALGORITHMS, ConfigError
-from sb3_humanaware.evaluation import summary_markdown, write_atomically
+from sb3_humanaware.evaluation import summary_markdown
+from sb3_humanaware.files import write_atomically
 from sb3_humanaware.runs import RunSpec, evaluate_run, load_run_model, read_spec, run_human, train_run
 
 
@@ -61,7 +62,7 @@ def _run(args: argparse.Namespace) -> None:
     folder = train_run(_spec(args, args.seed), args.runs, save_freq=args.save_freq, progress=not args.no_progress)
     record = evaluate_run(folder, episodes=args.episodes)
     print(f"\n{args.algo} on {args.env} ({args.setting}), {args.episodes} evaluation episodes with the co-trained person:\n")
-    print(summary_markdown({key: tuple(value) for key, value in record["summary"].items()}))
+    print(summary_markdown(record["summary"]))
     print(f"learning curves: {plots.learning_curves(folder, folder / 'curves.png')}")
     if args.algo == "humanaware_ppo" and _params(args.params).get("utility", True):
         print(f"preference estimate: {plots.weight_trajectory(folder, folder / 'weights.png')}")
@@ -70,8 +71,7 @@ def _run(args: argparse.Namespace) -> None:
 def _eval(args: argparse.Namespace) -> None:
     record = evaluate_run(args.run, episodes=args.episodes, human=args.human, seed=args.seed,
                           deterministic=args.deterministic)
-    summary = {key: tuple(value) for key, value in record["summary"].items()}
-    table = summary_markdown(summary)
+    table = summary_markdown(record["summary"])
     spec = read_spec(args.run)
     print(f"{spec.label} on {spec.env} ({spec.setting}, seed {spec.seed}), {args.episodes} episodes, human={args.human}:\n")
     print(table)

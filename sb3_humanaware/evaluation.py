@@ -7,11 +7,7 @@ penalties, and the success rate. Actions are sampled, as in the paper, unless ``
 """
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
-from pathlib import Path
 from typing import Any, Iterable
 
 import gymnasium as gym
@@ -116,21 +112,6 @@ def summary_markdown(summary: dict[str, tuple[float, float]]) -> str:
     return markdown_table(header, [[format_cell(*summary[key]) for key, _ in COLUMNS]])
 
 
-def write_atomically(path: str | Path, text: str) -> None:
-    """Write through a temporary file in the same folder and rename it: never a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def rows_csv(rows: list[dict[str, float]]) -> str:
     """Per-episode rows as CSV text."""
     lines = [",".join(key for key, _ in COLUMNS)]
@@ -138,6 +119,7 @@ def rows_csv(rows: list[dict[str, float]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def results_json(rows: list[dict[str, float]], **metadata: Any) -> str:
-    """The evaluation record ``table`` reads: metadata, the summary and the per-episode rows."""
-    return json.dumps({**metadata, "summary": summarise(rows), "episodes": rows}, indent=2)
+def results_record(rows: list[dict[str, float]], **metadata: Any) -> dict[str, Any]:
+    """The evaluation record ``table`` reads (JSON-ready): metadata, the summary as [mean, ci] and the rows."""
+    summary = {key: list(value) for key, value in summarise(rows).items()}
+    return {**metadata, "summary": summary, "episodes": rows}

@@ -1,7 +1,6 @@
 """Figures from runs' TensorBoard logs: learning curves and the preference estimate's trajectory (PNG, matplotlib)."""
 from __future__ import annotations
 
-import os
 from collections import defaultdict
 from pathlib import Path
 
@@ -13,6 +12,7 @@ import numpy as np  # noqa: E402
 from humanaware_envs.preferences import PREFERENCE_FEATURES, resolve_preference_weights  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
+from sb3_humanaware.files import atomic_path  # noqa: E402
 from sb3_humanaware.runs import read_spec  # noqa: E402
 
 CURVES = (("metrics/human_reward", "human reward"), ("metrics/success", "success rate"))
@@ -85,14 +85,10 @@ def weight_trajectory(folder: str | Path, out: str | Path) -> Path:
 
 def _save(figure: plt.Figure, out: str | Path) -> Path:
     """Save through a temporary file and rename, so a failed save leaves no half-written image."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = out.with_name(f".{out.stem}.tmp{out.suffix}")
     figure.tight_layout()
     try:
-        figure.savefig(temporary, dpi=100)
-        os.replace(temporary, out)
+        with atomic_path(out) as temporary:
+            figure.savefig(temporary, dpi=100)
     finally:
         plt.close(figure)
-        temporary.unlink(missing_ok=True)
-    return out
+    return Path(out)

@@ -29,7 +29,8 @@ from stable_baselines3.common.logger import configure
 
 from sb3_humanaware import zoo
 from sb3_humanaware.configs import ALGORITHMS, ZOO_KEYS, ConfigError, check_env_id, load_entry, validate_entry
-from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, results_json, rows_csv, write_atomically
+from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, results_record, rows_csv
+from sb3_humanaware.files import write_atomically
 from sb3_humanaware.maddpg import MADDPG
 
 _CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip$")
@@ -92,8 +93,9 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 50_000,
     entry = load_entry(spec.algo, spec.env, spec.config)
     folder = spec.folder(runs)
     folder.mkdir(parents=True, exist_ok=True)
-    if (folder / "run.json").is_file() and read_spec(folder) != spec:
-        raise ConfigError(f"{folder} holds a run with other arguments ({read_spec(folder)}); choose another --name or --runs")
+    existing = read_spec(folder) if (folder / "run.json").is_file() else spec
+    if existing != spec:
+        raise ConfigError(f"{folder} holds a run with other arguments ({existing}); choose another --name or --runs")
     write_atomically(folder / "run.json", json.dumps(asdict(spec), indent=2))
     if final_model(folder) is not None:
         return folder
@@ -181,7 +183,7 @@ def evaluate_run(folder: str | Path, episodes: int = 20, human: str = "co-traine
     env = evaluation_env(spec.env, spec.setting, model, run_human(folder, model, human))
     rows = evaluate(model, env, episodes=episodes, seed=seed, deterministic=deterministic)
     env.close()
-    record = json.loads(results_json(rows, run=asdict(spec), human=human, seed=seed, deterministic=deterministic))
+    record = results_record(rows, run=asdict(spec), human=human, seed=seed, deterministic=deterministic)
     write_atomically(folder / "eval.json", json.dumps(record, indent=2))
     write_atomically(folder / "eval_episodes.csv", rows_csv(rows))
     return record

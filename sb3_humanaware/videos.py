@@ -1,15 +1,15 @@
 """Render episodes of a trained robot (and its person) to MP4 or GIF, from the envs' ``rgb_array`` frames."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import imageio.v2 as imageio
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_humanaware.human import HumanPolicy
 from sb3_humanaware.evaluation import evaluation_env
+from sb3_humanaware.files import atomic_path
+from sb3_humanaware.human import HumanPolicy
 
 FORMATS = (".mp4", ".gif")
 
@@ -32,14 +32,9 @@ def record(model: BaseAlgorithm, env_id: str, setting: str, human: str | HumanPo
             frames.append(env.render())
             done = terminated or truncated
     env.close()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = out.with_name(f".{out.stem}.tmp{out.suffix}")
-    try:
+    with atomic_path(out) as temporary:
         if out.suffix == ".gif":
             imageio.mimsave(temporary, frames, duration=1000 / fps, loop=0)
         else:
             imageio.mimsave(temporary, frames, fps=fps, macro_block_size=1)
-        os.replace(temporary, out)
-    finally:
-        temporary.unlink(missing_ok=True)
     return out

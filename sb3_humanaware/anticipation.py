@@ -15,7 +15,8 @@ predicts the person's joints at the next ``horizon`` steps. Two architectures:
 Both predict per-step displacements of the person's joints from the last observed frame, cumulated
 over the horizon (as the paper's model does), on inputs and targets normalised with statistics fitted
 at each training round and stored with the weights. The robot's joint angles come wrapped to [-π, π);
-the predictor unwraps them along time first, so a crossing of ±π is not a 2π jump.
+the predictor unwraps them along time first (around the current frame), so a crossing of ±π is not a
+2π jump.
 
 Training data (:func:`make_windows`) are cut from the rollout buffer's observations: the window of
 step t is the history stored at t, its labels are the person's joints stored at t+1 … t+horizon of
@@ -65,10 +66,15 @@ def check_foresight(foresight: Any, horizon: int = HORIZON) -> str | int:
 
 
 def unwrap_angles(frames: th.Tensor) -> th.Tensor:
-    """Unwrap angles along the time axis (dim -2): each step's change is taken in [-π, π)."""
-    change = th.diff(frames, dim=-2)
-    change = th.remainder(change + math.pi, 2 * math.pi) - math.pi
-    return th.cat([frames[..., :1, :], frames[..., :1, :] + th.cumsum(change, dim=-2)], dim=-2)
+    """Unwrap angles along the time axis (dim -2) around the last frame: each frame becomes the last frame
+    plus its difference to it, taken in [-π, π). Exact while a window stays within π of its last frame
+    (10 frames at ≤ 0.25 rad per step move ≤ 2.5 rad); the last frame keeps its wrapped value."""
+    last = frames[..., -1:, :]
+    return last + _wrap(frames - last)
+
+
+def _wrap(angles: th.Tensor) -> th.Tensor:
+    return th.remainder(angles + math.pi, 2 * math.pi) - math.pi
 
 
 class MotionPredictor(nn.Module):
@@ -124,12 +130,12 @@ class MotionPredictor(nn.Module):
             self.head = nn.Linear(history_length * d_model, outputs)
 
     def _inputs(self, frames: th.Tensor) -> th.Tensor:
-        """Per frame: normalised absolute joints and normalised change from the last frame."""
-        robot = unwrap_angles(frames[..., : self.n_robot_joints])
-        frames = th.cat([robot, frames[..., self.n_robot_joints:]], dim=-1)
-        absolute = (frames - self.input_mean) / self.input_std
-        relative = (frames - frames[..., -1:, :]) / self.input_std
-        return th.cat([absolute, relative], dim=-1)
+        """Per frame: normalised absolute joints (robot joints unwrapped) and normalised change from the last frame."""
+        r = self.n_robot_joints
+        last = frames[..., -1:, :]
+        change = frames - last
+        change = th.cat([_wrap(change[..., :r]), change[..., r:]], dim=-1)
+        return th.cat([(last + change - self.input_mean) / self.input_std, change / self.input_std], dim=-1)
 
     def forward(self, frames: th.Tensor) -> th.Tensor:
         """:param frames: ``(batch, history_length, frame)``, oldest first.

@@ -17,18 +17,20 @@ from __future__ import annotations
 import dataclasses
 from collections import deque
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_humanaware.anticipation import fit_predictor, make_windows
 from sb3_humanaware.human import HumanTransition
+from sb3_humanaware.utility import InferenceReport
 from sb3_humanaware.wrappers import HumanInTheLoop
 
 #: Transitions per human update, over all envs (the method's 4000-step epochs).
@@ -64,7 +66,8 @@ class _SpacesOnlyEnv(gym.Env):
         raise RuntimeError("the human learner's placeholder env cannot be stepped: its data comes from HumanCoTraining")
 
 
-def _placeholder_env(spec: dict[str, Any], n_envs: int) -> VecEnv:
+def placeholder_env(spec: dict[str, Any], n_envs: int) -> VecEnv:
+    """A VecEnv of ``n_envs`` envs with a learner spec's spaces that cannot step: to build the human learner's PPO."""
     return DummyVecEnv([lambda: _SpacesOnlyEnv(spec["observation_space"], spec["action_space"])] * n_envs)
 
 
@@ -123,7 +126,7 @@ class HumanCoTraining(BaseCallback):
         if self.human_model is not None:  # a further learn() call continues with the same learner
             return
         spec = self._learner_spec()
-        placeholder = _placeholder_env(spec, self.training_env.num_envs)
+        placeholder = placeholder_env(spec, self.training_env.num_envs)
         if self.load_path is not None:
             if not self.load_path.is_file():
                 raise FileNotFoundError(f"human learner file not found: {self.load_path}")
@@ -309,7 +312,8 @@ class AnticipationTraining(BaseCallback):
         self.logger.record("anticipation/windows", report.n_train + report.n_val)
 
 
-ALTERNATIVES = ("counterfactual", "archive")
+#: The likelihood's alternative episodes (see :class:`UtilityInference`).
+ALTERNATIVES = ("replay", "counterfactual", "archive")
 
 
 def _step_record(info: dict[str, Any]) -> np.ndarray:
@@ -317,18 +321,61 @@ def _step_record(info: dict[str, Any]) -> np.ndarray:
     return np.concatenate([[info["task_reward"]], info["preference_features"]])
 
 
+class ReplayableEpisode(NamedTuple):
+    """A finished training episode: its start (``episode_seed``), the robot's actions and its record [R, Φ]."""
+
+    seed: int
+    robot_actions: np.ndarray
+    record: np.ndarray
+
+
+def episode_record(env: gym.Env, model: BaseAlgorithm, seed: int, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """One episode of ``model`` in a ``HumanInTheLoop`` env started with ``reset(seed=seed)``.
+
+    :return: its record [R, Φ] and the robot's actions (as the env received them), for :func:`replay_record`.
+    """
+    observation, _ = env.reset(seed=seed)
+    total, done, actions = 0.0, False, []
+    while not done:
+        action, _ = model.predict(observation, deterministic=deterministic)
+        actions.append(action)
+        observation, _, terminated, truncated, info = env.step(action)
+        total = total + _step_record(info)
+        done = terminated or truncated
+    return np.asarray(total), np.stack(actions)
+
+
+def replay_record(env: gym.Env, seed: int, robot_actions: np.ndarray) -> np.ndarray:
+    """The record [R, Φ] of an episode replayed open loop: ``reset(seed=seed)``, then the given robot actions
+    (with whatever person ``env`` holds)."""
+    env.reset(seed=seed)
+    total = 0.0
+    for action in robot_actions:
+        _, _, terminated, truncated, info = env.step(action)
+        total = total + _step_record(info)
+        if terminated or truncated:
+            break
+    return np.asarray(total)
+
+
 class UtilityInference(BaseCallback):
     """Infer the person's preference weights from the training episodes and set the robot's estimated reward.
 
     Per step it sums each env's ``info["task_reward"]`` and raw ``info["preference_features"]`` into the
-    episode's record [R, Φ]; at each
-    rollout's end, every ``model.utility_interval`` rollouts, it updates ``model.utility`` (a
-    :class:`~sb3_humanaware.utility.PreferencePosterior`) with the episodes finished since the last
-    update as demonstrations, against ``model.alternatives``:
+    episode's record [R, Φ]; at each rollout's end, every ``model.utility_interval`` rollouts, it updates
+    ``model.utility`` (a :class:`~sb3_humanaware.utility.PreferencePosterior`) with demonstrations against
+    alternatives chosen by ``model.alternatives``:
 
-    - ``"counterfactual"``: ``model.counterfactual_episodes`` episodes run now, in a copy of the training
-      env made from its spec, by the current robot policy (sampled actions) with a person who holds still;
-    - ``"archive"``: the posterior's archive of earlier training episodes.
+    - ``"replay"`` (paired counterfactuals): the demonstrations are the latest ``model.counterfactual_episodes``
+      training episodes; each is replayed in a copy of the training env made from its spec, from the same
+      start (its ``episode_seed``) and with the same robot actions, but with a person who holds still. That
+      replay is the demonstration's own alternative, so the robot's noise and the episode's start cancel in the
+      contrast and what is left is what the person's motion changed.
+    - ``"counterfactual"``: all episodes finished since the last update against ``model.counterfactual_episodes``
+      new episodes, run now by the current robot policy (sampled actions) with a person who holds still
+      (unpaired: other starts, other robot noise);
+    - ``"archive"``: all episodes finished since the last update against the posterior's archive of earlier
+      training episodes.
 
     After every rollout it sends the training envs ``set_preference_estimate(w, gate)``:
     ``w = model.preference_scale · ŵ`` (ŵ in task-reward units) and the success gate = the success rate of the last
@@ -336,25 +383,33 @@ class UtilityInference(BaseCallback):
 
     Logs ``utility/w_<feature>`` (ŵ as unit raw-feature weights), ``utility/gate``, ``utility/acceptance``,
     ``utility/spread``, ``utility/seconds`` and, for evaluation only, ``utility/cos_true`` = cos(ŵ, w_true) with
-    the true weights read from the envs (they never enter the posterior).
+    the true weights read from the envs (they never enter the posterior) and ``utility/cos_true_prior_mean``, the
+    same for the prior's mean under the same feature scales: the estimate has learnt something only where it
+    beats that.
     """
 
     def __init__(self, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.running: np.ndarray | None = None
         self.counterfactual_env: gym.Env | None = None
+        self.replayable: deque[ReplayableEpisode] = deque()
 
     def _init_callback(self) -> None:
-        self.running = np.zeros((self.training_env.num_envs, self.model.utility.n_features + 1))
+        n_envs = self.training_env.num_envs
+        self.running = np.zeros((n_envs, self.model.utility.n_features + 1))
         self.true_weights = np.asarray(self.training_env.env_method("true_preference_weights", indices=[0])[0])
-        if self.model.alternatives == "counterfactual" and self.counterfactual_env is None:
+        if self.model.alternatives != "archive" and self.counterfactual_env is None:
             self.counterfactual_env = self._make_counterfactual_env()
         self.rng = np.random.default_rng(self.model.seed)
+        self.replayable = deque(maxlen=self.model.counterfactual_episodes)
+        self.actions: list[list[np.ndarray]] = [[] for _ in range(n_envs)]
+        # an episode is replayable only if it started inside this learn() call (all its actions were seen)
+        self.whole = np.full(n_envs, self.model.num_timesteps == 0)
 
     def _make_counterfactual_env(self) -> gym.Env:
         spec = self.training_env.get_attr("spec", indices=[0])[0]
         if spec is None:
-            raise ValueError("counterfactual alternatives need a registered training env (env.spec); "
+            raise ValueError("replayed and counterfactual alternatives need a registered training env (env.spec); "
                              "use alternatives='archive' for unregistered envs")
         layout = self.training_env.get_attr("layout", indices=[0])[0]
         spec = dataclasses.replace(spec, additional_wrappers=())  # the two-agent env as registered (no wrappers)
@@ -363,17 +418,12 @@ class UtilityInference(BaseCallback):
     def _counterfactual_features(self) -> np.ndarray:
         """Records [R, Φ] of episodes by the current robot policy with a person who holds still."""
         assert self.counterfactual_env is not None
-        episodes = []
-        for _ in range(self.model.counterfactual_episodes):
-            observation, _ = self.counterfactual_env.reset(seed=int(self.rng.integers(2**31)))
-            total, done = np.zeros(self.model.utility.n_features + 1), False
-            while not done:
-                action, _ = self.model.predict(observation, deterministic=False)
-                observation, _, terminated, truncated, info = self.counterfactual_env.step(action)
-                total += _step_record(info)
-                done = terminated or truncated
-            episodes.append(total)
-        return np.stack(episodes)
+        seeds = self.rng.integers(2**31, size=self.model.counterfactual_episodes)
+        return np.stack([episode_record(self.counterfactual_env, self.model, int(seed))[0] for seed in seeds])
+
+    def _replay(self, episode: ReplayableEpisode) -> np.ndarray:
+        assert self.counterfactual_env is not None
+        return replay_record(self.counterfactual_env, episode.seed, episode.robot_actions)
 
     def _on_training_end(self) -> None:
         if self.counterfactual_env is not None:
@@ -383,22 +433,45 @@ class UtilityInference(BaseCallback):
     def _on_step(self) -> bool:
         assert self.running is not None
         model = self.model
+        replay = model.alternatives == "replay"
         for i, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"])):
             self.running[i] += _step_record(info)
+            if replay:
+                self.actions[i].append(np.array(self.locals["clipped_actions"][i], dtype=np.float32))
             if done:
                 model.utility_episodes.append(self.running[i].tolist())
+                if replay and self.whole[i]:
+                    self.replayable.append(ReplayableEpisode(int(info["episode_seed"]), np.stack(self.actions[i]),
+                                                             self.running[i].copy()))
                 self.running[i] = 0.0
+                self.actions[i] = []
+                self.whole[i] = True
                 model.recent_successes.append(float(info["success"]))
                 del model.recent_successes[: -model.success_gate_episodes]
         return True
 
+    def _infer(self) -> InferenceReport | None:
+        """One posterior update from the episodes gathered since the last one (None: too few, or no alternatives yet)."""
+        episodes, utility = self.model.utility_episodes, self.model.utility
+        if self.model.alternatives == "replay":
+            if not self.replayable:
+                return None
+            demonstrations = np.stack([episode.record for episode in self.replayable])
+            replays = np.stack([self._replay(episode) for episode in self.replayable])
+            self.replayable.clear()
+            episodes.clear()
+            return utility.update(demonstrations, replays[:, None])
+        if len(episodes) < 2:
+            return None
+        alternatives = self._counterfactual_features() if self.model.alternatives == "counterfactual" else None
+        report = utility.update(np.asarray(episodes), alternatives)
+        episodes.clear()
+        return report
+
     def _on_rollout_end(self) -> None:
         utility = self.model.utility
-        episodes = self.model.utility_episodes
-        if _rollout_index(self.model) % self.model.utility_interval == 0 and len(episodes) >= 2:
-            alternatives = self._counterfactual_features() if self.counterfactual_env is not None else None
-            report = utility.update(np.asarray(episodes), alternatives)
-            episodes.clear()
+        if _rollout_index(self.model) % self.model.utility_interval == 0:
+            report = self._infer()
             if report is not None:
                 self.logger.record("utility/acceptance", report.acceptance)
                 self.logger.record("utility/spread", report.spread)
@@ -413,5 +486,7 @@ class UtilityInference(BaseCallback):
             for name, value in zip(self.model.preference_feature_names, estimate):
                 self.logger.record(f"utility/w_{name}", float(value))
             norm = np.linalg.norm(self.true_weights)
-            if norm > 0:
+            if norm > 0:  # evaluation only; beside it the prior's mean, i.e. what the estimate is without evidence
                 self.logger.record("utility/cos_true", float(estimate @ self.true_weights / norm))
+                prior = utility.raw_direction(utility.prior_direction())
+                self.logger.record("utility/cos_true_prior_mean", float(prior @ self.true_weights / norm))

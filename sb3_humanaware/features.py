@@ -60,6 +60,9 @@ class AnticipationExtractor(BaseFeaturesExtractor):
         self.episode_steps = episode_steps
         self.horizon = horizon
         self._predictor: MotionPredictor | None = None
+        # the predicted row to read at each episode step 0 … T (a lookup: this runs at every env step)
+        self.register_buffer("rows", foresight_rows(th.arange(episode_steps + 1), self.foresight or 1, horizon),
+                             persistent=False)
 
     def attach_predictor(self, predictor: MotionPredictor) -> None:
         """Use ``predictor`` (kept as a plain reference, not a submodule)."""
@@ -78,9 +81,8 @@ class AnticipationExtractor(BaseFeaturesExtractor):
             return th.cat([robot, frames[:, -1, self.layout.frame_human]], dim=1)
         if self._predictor is None:
             raise RuntimeError("AnticipationExtractor has no predictor: HumanAwarePPO attaches one in _setup_model")
-        steps = th.round(observations[:, self.layout.step][:, 0] * self.episode_steps).long()
-        rows = foresight_rows(steps, self.foresight, self.horizon)
+        steps = (observations[:, self.layout.step] * self.episode_steps).round_().long().clamp_(0, self.episode_steps)
         with th.no_grad():
             predicted = self._predictor(frames)  # (batch, horizon, n_human)
-        ahead = predicted[th.arange(len(rows)), rows]
-        return th.cat([robot, ahead], dim=1)
+        ahead = predicted.gather(1, self.rows[steps][:, :, None].expand(-1, 1, predicted.shape[2]))
+        return th.cat([robot, ahead[:, 0]], dim=1)

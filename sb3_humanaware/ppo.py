@@ -40,7 +40,7 @@ from sb3_humanaware.callbacks import (
     EpisodeMetrics,
     HumanCoTraining,
     UtilityInference,
-    _placeholder_env,
+    placeholder_env,
 )
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.utility import PreferencePosterior
@@ -81,10 +81,11 @@ class HumanAwarePPO(PPO):
     :param anticipation_batch_size: windows per predictor minibatch.
     :param anticipation_windows: at most this many (the latest) windows per training.
     :param utility_interval: rollouts between posterior updates (the first batch sets scales and archive).
-    :param alternatives: the likelihood's alternative episodes: ``"counterfactual"`` (the current robot with a
-        person who holds still, ``counterfactual_episodes`` per inference, run in a copy of the env) or
-        ``"archive"`` (earlier training episodes); see :mod:`sb3_humanaware.utility`.
-    :param counterfactual_episodes: counterfactual episodes per inference.
+    :param alternatives: the likelihood's alternative episodes (:class:`~sb3_humanaware.callbacks.UtilityInference`):
+        ``"replay"`` (each of the latest ``counterfactual_episodes`` training episodes replayed from its start with
+        the same robot actions and a person who holds still: paired counterfactuals), ``"counterfactual"`` (new
+        episodes of the current robot with a still person, unpaired) or ``"archive"`` (earlier training episodes).
+    :param counterfactual_episodes: replayed (or counterfactual) episodes per inference.
     :param merge_ratio: γ, the weight of the previous belief when merging (0, 0.1, 0.3, 0.5, …).
     :param preference_prior: ``"nonnegative"`` (the person's weights are ≥ 0: the features are costs) or
         ``"half"`` (weights of either sign); see :mod:`sb3_humanaware.utility`.
@@ -129,7 +130,7 @@ class HumanAwarePPO(PPO):
         anticipation_batch_size: int = 256,
         anticipation_windows: int = 10_000,
         utility_interval: int = 5,
-        alternatives: str = "counterfactual",
+        alternatives: str = "replay",
         counterfactual_episodes: int = 10,
         merge_ratio: float = 0.3,
         preference_prior: str = "nonnegative",
@@ -234,7 +235,7 @@ class HumanAwarePPO(PPO):
         )
         self.human_learner: PPO | None = None
         if self.human_spec is not None:
-            placeholder = _placeholder_env(self.human_spec, self.n_envs)
+            placeholder = placeholder_env(self.human_spec, self.n_envs)
             n_steps = max(HUMAN_ROLLOUT_STEPS // self.n_envs, 1)
             with th.random.fork_rng(devices=[]):
                 if self.seed is not None:

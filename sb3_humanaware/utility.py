@@ -16,18 +16,20 @@ The task dimension matters: a person who moves towards the spoon gets more food 
 particle-velocity penalty; without R in the model that trade reads as "the person likes the penalty".
 It also fixes the scale: w = (v_Φ / s_Φ) · (s_R / v_R), in task-reward units.
 
-- demonstrations D: the episodes since the last inference (the latest ones, with the real person);
-- alternatives A, one of two sets (``UtilityInference(alternatives=...)``):
+- demonstrations D and alternatives A, one of three designs (``UtilityInference`` in callbacks.py; the
+  posterior accepts A shared by all demonstrations, ``(A, n+1)``, or paired, ``(D, K, n+1)``: K of each
+  demonstration's own, each demonstration then contrasted with its own alternatives only):
 
-  - ``"counterfactual"`` (default): episodes of the *same robot policy* with a reference person who
-    does not move (``human="still"``), run at inference time. The person's own behaviour is then the only
-    difference, so what it buys on each feature is the evidence: a person who cares about a feature makes
-    it better than the still person would. This isolates the person's influence from the robot's
-    learning (the features are mostly robot-driven, method.md §6.1 item 5) at the cost of a few extra
-    episodes per inference.
-  - ``"archive"``: the last ``archive_size`` *earlier* training episodes. The person is a learner, so what it
-    does now is what it chose over what it did before. Cheaper, but confounded: the robot learns at the same
-    time and moves the same features.
+  - ``"replay"`` (default, paired): D = the latest training episodes; each one's alternative is the same episode
+    replayed from its start (its seed) with the same robot actions but a person who holds still. The person's
+    motion is then the only difference, and the robot's noise and the episode's start cancel exactly in the
+    contrast (method.md §7.3's "paired seeds").
+  - ``"counterfactual"``: D = all episodes since the last inference; A = new episodes of the *same robot policy*
+    with a person who does not move, from other starts and with other robot noise (unpaired: the same idea,
+    with much more noise per contrast).
+  - ``"archive"``: A = the last ``archive_size`` *earlier* training episodes. The person is a learner, so what
+    it does now is what it chose over what it did before. Cheaper, but confounded: the robot learns at the
+    same time and moves the same features.
 
   Either way the contrast cancels the features' common offset (all are ≤ 0), which made the unnormalised
   DemPref term favour "the person likes penalties"; no abs() is needed.
@@ -63,16 +65,17 @@ def log_likelihood(directions: np.ndarray, demonstrations: np.ndarray, alternati
 
     :param directions: ``(C, n)`` candidate unit directions (one per chain).
     :param demonstrations: ``(D, n)`` scaled episode features Φ̃ of the demonstrations.
-    :param alternatives: ``(A, n)`` scaled episode features of the alternatives.
+    :param alternatives: scaled episode features of the alternatives: ``(A, n)``, one set shared by every
+        demonstration, or ``(D, K, n)``, K alternatives of each demonstration's own (paired counterfactuals).
     :param rationality: β.
     :return: ``(C,)`` log-likelihoods.
     """
     directions = directions.astype(demonstrations.dtype, copy=False)
     demo = rationality * demonstrations @ directions.T  # (D, C)
-    alt = rationality * alternatives @ directions.T  # (A, C)
-    alt_max = alt.max(axis=0)
-    log_sum_alt = alt_max + np.log(np.exp(alt - alt_max).sum(axis=0))  # (C,)
-    return (demo - np.logaddexp(log_sum_alt[None, :], demo)).sum(axis=0)
+    alt = rationality * alternatives @ directions.T  # (A, C) or (D, K, C)
+    alt_max = alt.max(axis=-2, keepdims=True)
+    log_sum_alt = (alt_max + np.log(np.exp(alt - alt_max).sum(axis=-2, keepdims=True)))[..., 0, :]  # (C,) or (D, C)
+    return (demo - np.logaddexp(log_sum_alt, demo)).sum(axis=0)
 
 
 def _normalise(vectors: np.ndarray) -> np.ndarray:
@@ -212,19 +215,28 @@ class PreferencePosterior:
             return np.zeros(self.n_features + 1)
         return _normalise(self.samples.mean(axis=0))
 
-    def reward_weights(self, scale: float) -> np.ndarray:
+    def prior_direction(self) -> np.ndarray:
+        """The prior's mean direction in scaled units (by symmetry: all ones for ``"nonnegative"``, the task axis
+        for ``"half"``): what :meth:`direction` would be without evidence."""
+        if self.prior == "nonnegative":
+            return _normalise(np.ones(self.n_features + 1))
+        return np.eye(self.n_features + 1)[0]
+
+    def reward_weights(self, scale: float, direction: np.ndarray | None = None) -> np.ndarray:
         """Weights ŵ on raw per-step features, in task-reward units: ``scale · (v_Φ / s_Φ) · (s_R / v_R)``.
 
+        :param direction: v in scaled units; default :meth:`direction`.
         Zeros before the first inference; features without a scale yet get 0.
         """
-        direction = self.direction()
+        direction = self.direction() if direction is None else np.asarray(direction)
         if direction[0] <= 0 or not np.isfinite(self.scales[0]):
             return np.zeros(self.n_features)
         return scale * np.nan_to_num(direction[1:] / self.scales[1:]) * self.scales[0] / direction[0]
 
-    def raw_direction(self) -> np.ndarray:
-        """The estimate as a unit vector of raw-feature weights (comparable with the true weights' direction)."""
-        weights = self.reward_weights(1.0)
+    def raw_direction(self, direction: np.ndarray | None = None) -> np.ndarray:
+        """The estimate (or ``direction``, in scaled units) as a unit vector of raw-feature weights, comparable with
+        the true weights' direction."""
+        weights = self.reward_weights(1.0, direction)
         norm = np.linalg.norm(weights)
         return weights / norm if norm > 0 else weights
 
@@ -236,14 +248,15 @@ class PreferencePosterior:
         """Infer from the latest episodes against alternatives, and merge.
 
         :param episode_features: the demonstrations, ``(D, n + 1)`` raw records [task return, Φ].
-        :param alternatives: ``(A, n + 1)`` records of counterfactual episodes; None: use the archive of earlier
-            demonstrations, then add these to it.
+        :param alternatives: records of counterfactual episodes, ``(A, n + 1)`` shared by all demonstrations or
+            ``(D, K, n + 1)``, K of each demonstration's own (paired, e.g. replays of its episode); None: use the
+            archive of earlier demonstrations, then add these to it.
         :return: the report, or None when there were no alternatives yet (in archive mode the first batch only
             sets scales and fills the archive).
         """
         features = self._check(episode_features)
-        candidates = self._check(alternatives) if alternatives is not None else self.archive
-        pooled = np.concatenate([features, candidates])
+        candidates = self._check_alternatives(alternatives, len(features)) if alternatives is not None else self.archive
+        pooled = np.concatenate([features, candidates.reshape(-1, self.n_features + 1)])
         spread = pooled.std(axis=0)
         unset = np.isnan(self.scales) & (spread > 0)
         self.scales[unset] = spread[unset]
@@ -257,7 +270,7 @@ class PreferencePosterior:
             self.n_updates += 1
             report = InferenceReport(
                 self.direction(), acceptance, float(1.0 - np.linalg.norm(self.samples.mean(axis=0))),
-                len(features), len(candidates), time.perf_counter() - start,
+                len(features), int(np.prod(candidates.shape[:-1])), time.perf_counter() - start,
             )
         if alternatives is None:
             self.archive = np.concatenate([self.archive, features])[-self.archive_size:]
@@ -271,6 +284,15 @@ class PreferencePosterior:
         if not np.all(np.isfinite(features)):
             raise ValueError("episode features must be finite")
         return features
+
+    def _check_alternatives(self, alternatives: np.ndarray, n_demonstrations: int) -> np.ndarray:
+        array = np.asarray(alternatives, dtype=np.float64)
+        if array.ndim == 3:
+            if array.shape[0] != n_demonstrations or array.shape[1] == 0:
+                raise ValueError(f"paired alternatives must have shape ({n_demonstrations}, K > 0, 1 + {self.n_features}): "
+                                 f"K per demonstration, got {array.shape}")
+            return self._check(array.reshape(-1, array.shape[-1])).reshape(array.shape)
+        return self._check(array)
 
     # ----------------------------------------------------------------- persistence (tensors, for SB3's zip)
     def state_dict(self) -> dict[str, th.Tensor]:

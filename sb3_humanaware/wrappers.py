@@ -28,6 +28,7 @@ from sb3_humanaware.layout import ObservationLayout, task_joints
 REWARD_MODES = ("misaligned", "coopt", "estimated")
 HISTORY_LENGTH = 10
 _HUMAN_RNG_STREAM = 1  # the human's noise comes from SeedSequence([seed, 1]): independent of the env's own RNG
+_EPISODE_SEED_STREAM = 2  # the seeds of later episodes come from SeedSequence([seed, 2])
 
 
 def episode_metric_keys(feature_names: Sequence[str] = PREFERENCE_FEATURES) -> tuple[str, ...]:
@@ -77,6 +78,11 @@ class HumanInTheLoop(gym.Wrapper):
     ``episode_task_reward``, ``episode_penalty_<feature>`` (the sum of w_i·φ_i with the *true* weights, what
     the person felt), ``episode_success`` (1.0/0.0, success at the last step), plus ``is_success`` for
     SB3's success rate. With a co-trained human every step carries ``info["human_transition"]``.
+
+    **Episode seeds**: every episode starts from ``env.reset(seed=episode_seed)`` of the two-agent env: the seed
+    given to :meth:`reset`, or (auto-resets) one drawn from a generator seeded by the last given seed. The
+    reset info and the last step's info carry ``episode_seed``, so an episode can be replayed from the same
+    start (e.g. with the same robot actions and another person, :class:`~sb3_humanaware.callbacks.UtilityInference`).
 
     The true weights reach only the human's reward and these metrics, never the observation.
 
@@ -132,6 +138,8 @@ class HumanInTheLoop(gym.Wrapper):
         self._estimate = np.zeros(len(self.feature_names))
         self._gate = 0.0
         self._rng = np.random.default_rng()
+        self._seeds = np.random.default_rng()
+        self.episode_seed: int | None = None
         self._history = np.zeros((history_length, self.layout.frame_size), dtype=np.float32)
         self._steps = 0
         self._human_obs: np.ndarray | None = None
@@ -162,9 +170,12 @@ class HumanInTheLoop(gym.Wrapper):
 
     # ----------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        obs, info = self.env.reset(seed=seed, options=options)
         if seed is not None:
             self._rng = np.random.default_rng([seed, _HUMAN_RNG_STREAM])
+            self._seeds = np.random.default_rng([seed, _EPISODE_SEED_STREAM])
+        self.episode_seed = int(seed) if seed is not None else int(self._seeds.integers(2**31))
+        obs, info = self.env.reset(seed=self.episode_seed, options=options)
+        info["episode_seed"] = self.episode_seed
         self._true_weights = self.env.unwrapped.true_preference_weights()
         self._steps = 0
         self._totals = {key: 0.0 for key in self.metric_keys if key != "episode_success"}
@@ -203,7 +214,8 @@ class HumanInTheLoop(gym.Wrapper):
                 next_observation=obs["human"],
             )
         if terminated or truncated:
-            info.update(self._totals, episode_success=float(info["success"]), is_success=bool(info["success"]))
+            info.update(self._totals, episode_success=float(info["success"]), is_success=bool(info["success"]),
+                        episode_seed=self.episode_seed)
         return self._observation(obs), self._robot_reward(float(task_reward), info), terminated, truncated, info
 
     # ----------------------------------------------------------------- pieces

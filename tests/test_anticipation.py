@@ -38,7 +38,8 @@ def test_unwrap_turns_a_crossing_of_pi_into_a_smooth_motion():
     angles = np.linspace(2.9, 3.5, 10)
     wrapped = (angles + np.pi) % (2 * np.pi) - np.pi
     unwrapped = unwrap_angles(th.tensor(wrapped, dtype=th.float64)[None, :, None])[0, :, 0].numpy()
-    np.testing.assert_allclose(unwrapped, angles, atol=1e-9)
+    np.testing.assert_allclose(unwrapped, angles - 2 * np.pi, atol=1e-9)  # smooth, around the last frame
+    assert unwrapped[-1] == wrapped[-1]
 
 
 def _rollout(n_steps: int, n_envs: int, episode_length: int, seed: int = 0) -> np.ndarray:

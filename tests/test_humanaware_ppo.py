@@ -15,6 +15,7 @@ from stable_baselines3.common.logger import configure
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_humanaware import HumanAwarePPO, HumanCoTraining, HumanInTheLoop
+from sb3_humanaware.callbacks import episode_record, replay_record
 
 SMALL = {"n_steps": 200, "batch_size": 100, "n_epochs": 2, "anticipation_interval": 2, "utility_interval": 2,
          "anticipation_epochs": 2}
@@ -64,7 +65,8 @@ def test_a_run_logs_the_methods_scalars_and_the_predictor_beats_constant_velocit
     model.learn(2400)
     rows = _progress(model, tmp_path)
     keys = set(rows[-1])
-    for key in ("anticipation/val_mse", "anticipation/val_mse_constant_velocity", "utility/cos_true", "utility/gate",
+    for key in ("anticipation/val_mse", "anticipation/val_mse_constant_velocity", "utility/cos_true",
+                "utility/cos_true_prior_mean", "utility/gate",
                 "utility/w_velocity", "metrics/human_reward", "metrics/success", "metrics/penalty_high_forces",
                 "human/ep_rew_mean", "rollout/ep_rew_mean"):
         assert key in keys, key
@@ -73,6 +75,33 @@ def test_a_run_logs_the_methods_scalars_and_the_predictor_beats_constant_velocit
     last = fits[-1]
     assert float(last["anticipation/val_mse"]) < float(last["anticipation/val_mse_constant_velocity"])
     assert model.utility.n_updates >= 2 and model.utility.has_estimate
+
+
+def test_replay_alternatives_pair_each_latest_episode_with_its_still_person_replay(monkeypatch):
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0, alternatives="replay", counterfactual_episodes=3)
+    calls = []
+    update = model.utility.update
+    monkeypatch.setattr(model.utility, "update", lambda d, a=None: calls.append((np.shape(d), np.shape(a))) or update(d, a))
+    model.learn(1600)
+    assert calls and all(call == ((3, 6), (3, 1, 6)) for call in calls)
+    assert model.utility.has_estimate
+
+
+def test_an_episode_replays_exactly_from_its_seed_and_robot_actions():
+    def still_person_env() -> HumanInTheLoop:
+        return HumanInTheLoop(gym.make("humanaware/FeedingSawyer-v0", preference="setting1"), human="still")
+
+    env = still_person_env()
+    env.action_space.seed(0)
+
+    class RandomRobot:
+        def predict(self, observation, deterministic=False):
+            return env.action_space.sample(), None
+
+    record, actions = episode_record(env, RandomRobot(), seed=5)
+    assert actions.shape == (200, 7)
+    np.testing.assert_array_equal(replay_record(still_person_env(), 5, actions), record)
+    assert not np.array_equal(replay_record(still_person_env(), 6, actions), record)
 
 
 def test_tensorboard_gets_the_methods_scalars(tmp_path):

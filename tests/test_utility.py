@@ -29,6 +29,39 @@ def test_posterior_mean_recovers_each_named_settings_direction(setting):
     assert estimate @ weights / np.linalg.norm(weights) >= 0.9
 
 
+def _paired(weights, n_demonstrations: int, n_candidates: int, rng: np.random.Generator):
+    """Each demonstration chosen from its own candidates; its alternatives are the ones it was not chosen over."""
+    demonstrations, alternatives = [], []
+    for _ in range(n_demonstrations):
+        chosen, candidates = synthetic_demonstrations(np.asarray(weights), SCALES, 1, n_candidates, BETA, rng)
+        keep = np.flatnonzero(~np.all(candidates == chosen[0], axis=1))[: n_candidates - 1]
+        demonstrations.append(chosen[0])
+        alternatives.append(candidates[keep])
+    return np.array(demonstrations), np.array(alternatives)
+
+
+@pytest.mark.parametrize("setting", sorted(PREFERENCE_SETTINGS))
+def test_paired_alternatives_recover_each_named_settings_direction(setting):
+    weights = np.asarray(PREFERENCE_SETTINGS[setting])
+    demonstrations, alternatives = _paired(weights, 200, 8, np.random.default_rng(1))
+    posterior = PreferencePosterior(5, rationality=BETA, merge_ratio=0.0, seed=0)
+    report = posterior.update(demonstrations, alternatives)
+    assert report is not None and report.n_alternatives == 200 * 7
+    assert posterior.raw_direction() @ weights / np.linalg.norm(weights) >= 0.9
+
+
+def test_paired_likelihood_contrasts_each_demonstration_with_its_own_alternatives_only():
+    demonstrations = np.array([[1.0, 0.0], [0.0, 1.0]])
+    own = np.array([[[0.0, 0.0]], [[0.0, 0.0]]])
+    swapped = np.array([[[0.0, 1.0]], [[1.0, 0.0]]])  # each demonstration's alternative is the other one
+    directions = np.array([[1.0, 0.0], [0.0, 1.0]])
+    # along [1, 0]: the first beats its alternative by 1, the second ties with its own
+    assert np.allclose(log_likelihood(directions, demonstrations, own, 1.0), np.log(1 / (1 + np.exp(-1.0))) + np.log(0.5))
+    assert np.allclose(log_likelihood(directions, demonstrations, swapped, 1.0), log_likelihood(directions[::-1], demonstrations, swapped, 1.0))
+    with pytest.raises(ValueError, match="paired alternatives"):
+        PreferencePosterior(1).update(demonstrations, own[:1])
+
+
 def test_estimate_is_in_task_reward_units_and_the_archive_mode_waits_for_a_second_batch():
     weights = np.asarray(PREFERENCE_SETTINGS["setting2"])
     posterior = _posterior_after(weights)

@@ -46,6 +46,24 @@ def frame_of(env: HumanInTheLoop) -> np.ndarray:
     return np.concatenate([env.env.last["robot"][robot], env.env.last["human"][human]])
 
 
+def test_every_episode_has_a_seed_that_reproduces_its_start():
+    env = fake()
+    _, info = env.reset(seed=3)
+    assert info["episode_seed"] == 3
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        done = terminated or truncated
+    assert info["episode_seed"] == 3
+    observation, info = env.reset()
+    drawn = info["episode_seed"]
+    assert drawn != 3
+    again = fake()
+    again.reset(seed=3)
+    assert again.reset()[1]["episode_seed"] == drawn  # the seeds of later episodes follow from the given one
+    np.testing.assert_array_equal(fake().reset(seed=drawn)[0], observation)
+
+
 # ---------------------------------------------------------------------------------------- layout
 @pytest.mark.parametrize("task, size, frame", [("feeding", 25 + 10 * 11 + 1, 11), ("bed_bathing", 24 + 10 * 17 + 1, 17)])
 def test_flat_observation_follows_the_documented_layout(task, size, frame):

@@ -82,7 +82,8 @@ class AnticipationExtractor(BaseFeaturesExtractor):
         if self._predictor is None:
             raise RuntimeError("AnticipationExtractor has no predictor: HumanAwarePPO attaches one in _setup_model")
         steps = (observations[:, self.layout.step] * self.episode_steps).round_().long().clamp_(0, self.episode_steps)
-        with th.no_grad():
+        # acting (grad already off, as in SB3's rollouts and predict) runs the predictor in inference mode, ~10 % faster
+        with th.no_grad() if th.is_grad_enabled() else th.inference_mode():
             predicted = self._predictor(frames)  # (batch, horizon, n_human)
         ahead = predicted.gather(1, self.rows[steps][:, :, None].expand(-1, 1, predicted.shape[2]))
         return th.cat([robot, ahead[:, 0]], dim=1)

@@ -25,7 +25,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, HumanAwarePPO, HumanCoTraining, HumanInTheLoop, PreferencePosterior
+from sb3_humanaware import EPISODE_METRIC_KEYS, HumanAwarePPO, HumanCoTraining, HumanInTheLoop
 from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, summarise
 
 ENV_ID = "humanaware/FeedingSawyer-v0"
@@ -85,14 +85,9 @@ def preference_report(model: HumanAwarePPO, setting: str) -> dict[str, object]:
     """cos(ŵ, w_true) of the posterior, and of the prior's mean under the same scales (what the prior alone gives)."""
     utility = model.utility
     true = resolve_preference_weights(setting, None)
-    prior = PreferencePosterior(utility.n_features, prior=utility.prior)
-    prior.scales = utility.scales
-    draws = np.abs(np.random.default_rng(0).standard_normal((100_000, utility.n_features + 1)))
-    if utility.prior == "half":
-        draws[:, 1:] *= np.random.default_rng(1).choice([-1.0, 1.0], size=draws[:, 1:].shape)
-    prior.samples = draws / np.linalg.norm(draws, axis=1, keepdims=True)
     cos = lambda w: float(w @ true / np.linalg.norm(true))  # noqa: E731
-    return {"cos_posterior": cos(utility.raw_direction()), "cos_prior_mean": cos(prior.raw_direction()),
+    return {"cos_posterior": cos(utility.raw_direction()),
+            "cos_prior_mean": cos(utility.raw_direction(utility.prior_direction())),
             "w_hat_unit": utility.raw_direction().tolist(), "w_hat_task_units": utility.reward_weights(1.0).tolist(),
             "updates": utility.n_updates}
 

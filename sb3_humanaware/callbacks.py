@@ -439,8 +439,9 @@ class UtilityInference(BaseCallback):
             if replay:
                 self.actions[i].append(np.array(self.locals["clipped_actions"][i], dtype=np.float32))
             if done:
-                model.utility_episodes.append(self.running[i].tolist())
-                if replay and self.whole[i]:
+                if not replay:  # replay mode keeps its demonstrations in the replay queue instead
+                    model.utility_episodes.append(self.running[i].tolist())
+                elif self.whole[i]:
                     self.replayable.append(ReplayableEpisode(int(info["episode_seed"]), np.stack(self.actions[i]),
                                                              self.running[i].copy()))
                 self.running[i] = 0.0
@@ -459,7 +460,6 @@ class UtilityInference(BaseCallback):
             demonstrations = np.stack([episode.record for episode in self.replayable])
             replays = np.stack([self._replay(episode) for episode in self.replayable])
             self.replayable.clear()
-            episodes.clear()
             return utility.update(demonstrations, replays[:, None])
         if len(episodes) < 2:
             return None

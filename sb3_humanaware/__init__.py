@@ -24,6 +24,7 @@ from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.ppo import HumanAwarePPO
 from sb3_humanaware.utility import PreferencePosterior, SamplerSettings
+from sb3_humanaware.vec_env import BatchedHuman, make_human_vec_env
 from sb3_humanaware.wrappers import (
     EPISODE_METRIC_KEYS,
     REWARD_MODES,
@@ -44,6 +45,7 @@ __all__ = [
     "TASK_JOINTS",
     "AnticipationExtractor",
     "AnticipationTraining",
+    "BatchedHuman",
     "CoTrainedHuman",
     "EpisodeMetrics",
     "FrozenHuman",
@@ -67,6 +69,7 @@ __all__ = [
     "check_preference_estimate",
     "episode_metric_keys",
     "make_human",
+    "make_human_vec_env",
     "make_predictor",
     "task_joints",
 ]

@@ -1,16 +1,18 @@
 """Callbacks that train the person alongside the robot.
 
 :class:`HumanCoTraining` co-trains a ``human="co-trained"`` person with SB3's PPO while any robot
-algorithm (PPO, TD3, ...) collects its own rollouts. Who calls what, per env step::
+algorithm (PPO, TD3, ...) collects its own rollouts. Who calls what, per vector step::
 
-    robot algorithm ──step──> VecEnv ──> HumanInTheLoop (each worker)
-                                           CoTrainedHuman.decide(h_obs) -> action, log-prob, value
-                                           two-agent env.step; info["human_transition"] = HumanTransition(...)
+    robot algorithm ──step──> BatchedHuman (main process; or HumanInTheLoop in each env, the person inside it)
+                                CoTrainedHuman.decide(h_obs of all envs) -> actions, log-probs, values
+                              VecEnv ──> HumanInTheLoop (each worker): two-agent env.step
+                                infos[i]["human_transition"] = HumanTransition(...)
     HumanCoTraining._on_step (main process) reads self.locals["infos"]
         -> human PPO's RolloutBuffer.add (reward + γ·V(terminal obs) at a time-limit truncation,
-           V from the learner, whose parameters are the ones the workers act with until the next update)
+           V from the learner, whose parameters are the ones the person acts with until the next update)
         -> buffer full: compute_returns_and_advantage, human PPO's own train(), "human/*" scalars
-           into the robot's logger, env_method("set_human_parameters", numpy state dict), save
+           into the robot's logger, push_human_parameters(numpy state dict) to the BatchedHuman
+           (or to every env's copy), save
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from sb3_humanaware.anticipation import fit_predictor, make_windows
 from sb3_humanaware.human import HumanTransition
 from sb3_humanaware.utility import InferenceReport
+from sb3_humanaware.vec_env import human_learner_spec, push_human_parameters
 from sb3_humanaware.wrappers import HumanInTheLoop
 
 #: Transitions per human update, over all envs (the method's 4000-step epochs).
@@ -72,11 +75,12 @@ def placeholder_env(spec: dict[str, Any], n_envs: int) -> VecEnv:
 
 
 class HumanCoTraining(BaseCallback):
-    """Co-train the person (``HumanInTheLoop(..., human="co-trained")``) with PPO from the robot's rollouts.
+    """Co-train the person (``BatchedHuman(venv, human="co-trained")``, or ``HumanInTheLoop(..., human="co-trained")``
+    in every env) with PPO from the robot's rollouts.
 
     The human learner is an SB3 ``PPO`` in the main process, fed from ``info["human_transition"]`` of
     every training env; it trains with its own ``train()`` whenever its buffer is full (every ``n_steps``
-    steps per env), then sends its parameters to every env (and to ``sync_envs``, e.g. an eval env).
+    steps per env), then sends its parameters to the acting person (and to ``sync_envs``' person, e.g. an eval env's).
     It logs ``human/ep_rew_mean`` (mean human return of the last 100 episodes), ``human/timesteps`` and
     PPO's ``train/*`` scalars as ``human/*`` through the robot model's logger.
 
@@ -173,17 +177,11 @@ class HumanCoTraining(BaseCallback):
         self.human_model.save(path)
 
     def _learner_spec(self) -> dict[str, Any]:
-        env = self.training_env
-        if not env.has_attr("human_learner_spec"):
-            raise ValueError("HumanCoTraining needs training envs wrapped in HumanInTheLoop(..., human='co-trained')")
-        specs = env.env_method("human_learner_spec")
-        if any(spec is None for spec in specs):
-            raise ValueError("HumanCoTraining needs human='co-trained' in every training env's HumanInTheLoop")
-        first = specs[0]
-        for spec in specs[1:]:
-            if spec["observation_space"] != first["observation_space"] or spec["action_space"] != first["action_space"]:
-                raise ValueError("HumanCoTraining needs the same human spaces in every training env")
-        return first
+        spec = human_learner_spec(self.training_env)
+        if spec is None:
+            raise ValueError("HumanCoTraining needs a co-trained person: BatchedHuman(venv, human='co-trained') or "
+                             "human='co-trained' in every training env's HumanInTheLoop")
+        return spec
 
     def _add(self, batch: list[HumanTransition]) -> None:
         """One transition per env into the human's RolloutBuffer; truncations bootstrap as SB3 does."""
@@ -231,7 +229,7 @@ class HumanCoTraining(BaseCallback):
         assert self.human_model is not None
         parameters = {name: tensor.detach().cpu().numpy() for name, tensor in self.human_model.policy.state_dict().items()}
         for env in (self.training_env, *self.sync_envs):
-            env.env_method("set_human_parameters", parameters)
+            push_human_parameters(env, parameters)
 
 
 def _rollout_index(model: Any) -> int:

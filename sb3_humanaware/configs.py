@@ -38,7 +38,7 @@ ZOO_KEYS = frozenset({
     "callback", "frame_stack", "env_kwargs", "monitor_kwargs", "noise_type", "noise_std", "policy_kwargs",
 })
 _NOT_FROM_YAML = {"self", "policy", "env", "device", "verbose", "seed", "tensorboard_log", "_init_setup_model",
-                  "observation_spaces", "action_spaces"}
+                  "observation_spaces", "action_spaces", "vec_env_cls"}
 
 
 class ConfigError(ValueError):

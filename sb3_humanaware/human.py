@@ -1,26 +1,29 @@
 """The person's policies: co-trained (an SB3 PPO learner), frozen (a saved policy), scripted, still.
 
 A :class:`HumanPolicy` maps the person's own observation (``obs["human"]`` of the two-agent env)
-to an action; :class:`~sb3_humanaware.wrappers.HumanInTheLoop` runs it inside the env step. Choose
-one by name with :func:`make_human`:
+to an action. :class:`~sb3_humanaware.wrappers.BatchedHuman` runs it once per vector step for all envs
+of a VecEnv, in the main process (:meth:`HumanPolicy.act_batch`); :class:`~sb3_humanaware.wrappers.HumanInTheLoop`
+can also run it inside one env's step (a batch of one). Choose one by name with :func:`make_human`:
 
-- ``"co-trained"``: :class:`CoTrainedHuman`, a copy of a PPO learner's actor and critic. It acts in the
-  env (worker) process and records a :class:`HumanTransition` per step; the learner itself lives in the
-  main process (:class:`~sb3_humanaware.callbacks.HumanCoTraining`) and sends it new parameters.
+- ``"co-trained"``: :class:`CoTrainedHuman`, a copy of a PPO learner's actor and critic. It acts and
+  records a :class:`HumanTransition` per step; the learner itself lives in the main process
+  (:class:`~sb3_humanaware.callbacks.HumanCoTraining`) and sends it new parameters.
 - ``"frozen:<path>"``: :class:`FrozenHuman`, a PPO policy loaded from a zip file (e.g. one that
   ``HumanCoTraining`` saved).
 - ``"scripted"``: :class:`ScriptedHuman`, a deterministic heuristic person.
 - ``"still"``: :class:`StillHuman`, zero actions.
 
-Stochastic policies draw their noise from the ``rng`` the wrapper passes (seeded with the env), never
-from torch's global generator, so a run is the same under DummyVecEnv and SubprocVecEnv.
+Stochastic policies draw each env's noise from that env's ``rng``, which the wrapper passes (seeded from
+the episode's seed), never from torch's global generator, so a run is the same under DummyVecEnv and
+SubprocVecEnv, and the same whether the person acts batched or per env (up to the float rounding of a
+batched matrix product, ~1e-7).
 """
 from __future__ import annotations
 
 import warnings
 from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import Any, Mapping, NamedTuple
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 import torch as th
@@ -135,6 +138,15 @@ class HumanPolicy(ABC):
         :return: the action; values outside the action bounds are clipped by the wrapper.
         """
 
+    def act_batch(self, observations: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """Choose the actions of several envs at once (by default one :meth:`act` per env).
+
+        :param observations: the human observations, one row per env.
+        :param rngs: each env's source of randomness.
+        :return: the actions, one row per env.
+        """
+        return np.stack([self.act(observation, rng) for observation, rng in zip(observations, rngs, strict=True)])
+
     def check_spaces(self, observation_space: spaces.Box, action_space: spaces.Box) -> None:
         """Raise ``ValueError`` unless this policy fits an env's human spaces."""
         if self.action_space.shape != action_space.shape:
@@ -224,22 +236,25 @@ class PolicyHuman(HumanPolicy):
         self.policy.set_training_mode(False)
         self.deterministic = deterministic
 
-    def _tensor(self, observation: np.ndarray) -> th.Tensor:
-        return th.as_tensor(np.asarray(observation, dtype=np.float32)).reshape(1, -1)
-
     @th.no_grad()
-    def _gaussian(self, observation: th.Tensor) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and standard deviation of the action distribution at one observation."""
-        normal = self.policy.get_distribution(observation).distribution  # type: ignore[attr-defined]
-        return normal.mean[0].numpy(), normal.stddev[0].numpy()
+    def _gaussian(self, observations: np.ndarray) -> tuple[th.Tensor, np.ndarray, np.ndarray]:
+        """The observations as a tensor, and the mean and standard deviation of the action distribution at each."""
+        tensor = th.as_tensor(np.asarray(observations, dtype=np.float32))
+        normal = self.policy.get_distribution(tensor).distribution  # type: ignore[attr-defined]
+        return tensor, normal.mean.numpy(), normal.stddev.numpy()
 
-    def _sample(self, mean: np.ndarray, std: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def _sample(self, mean: np.ndarray, std: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
         if self.deterministic:
             return mean
-        return (mean + std * rng.standard_normal(mean.shape)).astype(np.float32)
+        noise = np.stack([rng.standard_normal(mean.shape[1:]) for rng in rngs])
+        return (mean + std * noise).astype(np.float32)
+
+    def act_batch(self, observations: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        _, mean, std = self._gaussian(observations)
+        return self._sample(mean, std, rngs)
 
     def act(self, observation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return self._sample(*self._gaussian(self._tensor(observation)), rng)
+        return self.act_batch(np.asarray(observation)[None], [rng])[0]
 
 
 class FrozenHuman(PolicyHuman):
@@ -288,10 +303,14 @@ class CoTrainedHuman(PolicyHuman):
         self.synced = False
         self._warned = False
 
-    def decide(self, observation: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float, float]:
-        """Sample an action and score it.
+    def decide(
+        self, observations: np.ndarray, rngs: Sequence[np.random.Generator]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sample the actions of several envs with one forward pass, and score them.
 
-        :return: (unclipped action, its log-probability, the value of ``observation``).
+        :param observations: the human observations, one row per env.
+        :param rngs: each env's source of randomness.
+        :return: (unclipped actions, their log-probabilities, the values of ``observations``), one row per env.
         """
         if not self.synced and not self._warned:
             warnings.warn(
@@ -300,14 +319,13 @@ class CoTrainedHuman(PolicyHuman):
                 stacklevel=2,
             )
             self._warned = True
-        obs = self._tensor(observation)
-        mean, std = self._gaussian(obs)
-        action = self._sample(mean, std, rng)
-        # the diagonal Gaussian log-density, in closed form (torch.distributions is slow for one sample)
-        log_prob = float(np.sum(-0.5 * ((action - mean) / std) ** 2 - np.log(std) - 0.5 * np.log(2 * np.pi)))
+        tensor, mean, std = self._gaussian(observations)
+        actions = self._sample(mean, std, rngs)
+        # the diagonal Gaussian log-density, in closed form (torch.distributions is slow for small batches)
+        log_probs = np.sum(-0.5 * ((actions - mean) / std) ** 2 - np.log(std) - 0.5 * np.log(2 * np.pi), axis=1)
         with th.no_grad():
-            value = float(self.policy.predict_values(obs)[0, 0])
-        return action, log_prob, value
+            values = self.policy.predict_values(tensor)[:, 0].numpy()
+        return actions, log_probs, values
 
     def set_parameters(self, parameters: Mapping[str, np.ndarray]) -> None:
         """Load the learner's parameters (a state dict of numpy arrays)."""

@@ -1,8 +1,9 @@
 """HumanAwarePPO: PPO with an anticipation module and a utility module (Qin et al., RA-L 2025), done soundly.
 
-Per rollout (4000 steps by default), on top of SB3's PPO loop::
+Per rollout (4000 steps by default, over all envs), on top of SB3's PPO loop::
 
-    HumanInTheLoop env (person acts inside; reward = task + gate·ŵ·φ)  ─ obs: robot | joint history | step
+    BatchedHuman (the person, batched over the envs) over HumanInTheLoop envs (reward = task + gate·ŵ·φ)
+      ─ obs: robot | joint history | step
       └─ policy: AnticipationExtractor ─ [robot obs | predictor(history) at the foresight] ─ MLP actor/critic
     callbacks, added by learn():
       EpisodeMetrics        metrics/* from the episodes' info
@@ -24,12 +25,11 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
-from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sb3_humanaware.anticipation import PREDICTORS, check_foresight, make_predictor
 from sb3_humanaware.callbacks import (
@@ -44,7 +44,8 @@ from sb3_humanaware.callbacks import (
 )
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.utility import PreferencePosterior
-from sb3_humanaware.wrappers import EPISODE_METRIC_KEYS, HumanInTheLoop
+from sb3_humanaware.vec_env import BatchedHuman, human_learner_spec, make_human_vec_env
+from sb3_humanaware.wrappers import BATCHED, EPISODE_METRIC_KEYS, HumanInTheLoop
 
 SelfHumanAwarePPO = TypeVar("SelfHumanAwarePPO", bound="HumanAwarePPO")
 
@@ -54,6 +55,8 @@ ROBOT_POLICY_KWARGS: dict[str, Any] = {
     "activation_fn": th.nn.Tanh,
     "log_std_init": -0.5,
 }
+#: Steps per rollout over all envs (method.md §3); ``n_steps`` defaults to this over the number of envs.
+ROLLOUT_STEPS = 4000
 
 
 class HumanAwarePPO(PPO):
@@ -64,9 +67,10 @@ class HumanAwarePPO(PPO):
     side, the contrastive demonstration likelihood, consistent predictor windows, mixture merging).
 
     :param policy: ``"MlpPolicy"`` (:class:`HumanAwareActorCriticPolicy`) or a policy class.
-    :param env: an env id (e.g. ``"humanaware/FeedingSawyer-v0"``; made with ``env_kwargs``, ``n_envs`` copies,
-        a co-trained person), a two-agent env (wrapped in ``HumanInTheLoop`` with ``human``), a
-        ``HumanInTheLoop`` env, or a VecEnv of them. None only when loading.
+    :param env: an env id (e.g. ``"humanaware/FeedingSawyer-v0"``; made with ``env_kwargs``: ``n_envs`` copies in
+        ``vec_env_cls``, the person ``human`` batched over them, :func:`~sb3_humanaware.vec_env.make_human_vec_env`),
+        a two-agent env (wrapped in ``HumanInTheLoop`` with the person ``human`` batched above it), a
+        ``HumanInTheLoop`` env, or a VecEnv of them (with or without a ``BatchedHuman``). None only when loading.
     :param anticipation: feed the predicted human joints to the policy (False: the robot observation alone).
     :param utility: add the estimated preference reward (needs ``reward_mode="estimated"`` in the wrapper;
         with ``utility=False`` an ``"estimated"`` wrapper stays at the task reward, as ``"misaligned"``).
@@ -93,9 +97,13 @@ class HumanAwarePPO(PPO):
     :param preference_scale: c in the estimated reward gate · c · ŵ·φ_t (ŵ is estimated in task-reward units).
     :param success_gate_episodes: the gate is the success rate of this many latest training episodes.
     :param archive_size: earlier episodes kept as the likelihood's alternatives in archive mode.
-    :param n_envs: envs to make when ``env`` is an id.
+    :param n_envs: envs to make when ``env`` is an id: 2 by default, in SubprocVecEnv workers (both cores of a
+        2-core machine; the rollout keeps its 4000 steps in all).
+    :param vec_env_cls: the VecEnv class when ``env`` is an id (default: SubprocVecEnv for more than one env, else
+        DummyVecEnv).
     :param env_kwargs: keyword arguments of ``gym.make`` when ``env`` is an id (e.g. ``preference="setting1"``).
     :param human: the person when HumanAwarePPO wraps the env itself (``"co-trained"``, ``"frozen:<path>"``, …).
+    :param n_steps: steps per env per rollout; default :data:`ROLLOUT_STEPS` (4000) over the number of envs.
     The remaining parameters are PPO's (defaults: method.md §3 with SB3 minibatches).
     """
 
@@ -107,7 +115,7 @@ class HumanAwarePPO(PPO):
         policy: str | type[HumanAwareActorCriticPolicy],
         env: GymEnv | str | None,
         learning_rate: float | Schedule = 3e-4,
-        n_steps: int = 4000,
+        n_steps: int | None = None,
         batch_size: int = 250,
         n_epochs: int = 10,
         gamma: float = 0.99,
@@ -138,7 +146,8 @@ class HumanAwarePPO(PPO):
         preference_scale: float = 1.0,
         success_gate_episodes: int = 20,
         archive_size: int = 300,
-        n_envs: int = 1,
+        n_envs: int = 2,
+        vec_env_cls: type[DummyVecEnv | SubprocVecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
         human: str = "co-trained",
         stats_window_size: int = 100,
@@ -164,7 +173,9 @@ class HumanAwarePPO(PPO):
             raise ValueError(f"preference_scale must be >= 0, got {preference_scale}")
         self.anticipation, self.utility_enabled = anticipation, utility
         reward_mode = "estimated" if utility else "misaligned"
-        env = _human_in_the_loop_env(env, n_envs, env_kwargs or {}, human, reward_mode, seed)
+        env = _human_in_the_loop_env(env, n_envs, vec_env_cls, env_kwargs or {}, human, reward_mode, seed)
+        if n_steps is None:
+            n_steps = max(ROLLOUT_STEPS // (env.num_envs if isinstance(env, VecEnv) else 1), 1)
         super().__init__(
             policy, env, learning_rate=learning_rate, n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs,
             gamma=gamma, gae_lambda=gae_lambda, clip_range=clip_range, clip_range_vf=clip_range_vf,
@@ -217,7 +228,7 @@ class HumanAwarePPO(PPO):
             **extractor_kwargs, **self.policy_kwargs.get("features_extractor_kwargs", {})
         }
         self.preference_feature_names = tuple(env.get_attr("feature_names", indices=[0])[0])
-        self.human_spec = env.env_method("human_learner_spec", indices=[0])[0]
+        self.human_spec = human_learner_spec(env)
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -316,16 +327,16 @@ def _is_two_agent(env: gym.Env) -> bool:
 
 
 def _human_in_the_loop_env(
-    env: GymEnv | str | None, n_envs: int, env_kwargs: dict[str, Any], human: str, reward_mode: str, seed: int | None
+    env: GymEnv | str | None, n_envs: int, vec_env_cls: type[DummyVecEnv | SubprocVecEnv] | None,
+    env_kwargs: dict[str, Any], human: str, reward_mode: str, seed: int | None,
 ) -> GymEnv | None:
-    """Make or wrap the env so that it is (a VecEnv of) HumanInTheLoop; leave wrapped envs alone."""
+    """Make or wrap the env so that it is (a VecEnv of) HumanInTheLoop, with the person batched above the VecEnv;
+    leave wrapped envs alone."""
     if isinstance(env, str):
-        def factory() -> gym.Env:
-            return HumanInTheLoop(gym.make(env, **env_kwargs), human=human, reward_mode=reward_mode)
-        return make_vec_env(factory, n_envs=n_envs, seed=seed, monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
+        return make_human_vec_env(env, n_envs, human, reward_mode, env_kwargs=env_kwargs, seed=seed, vec_env_cls=vec_env_cls)
     if isinstance(env, gym.Env) and _is_two_agent(env):
-        wrapped = Monitor(HumanInTheLoop(env, human=human, reward_mode=reward_mode), info_keywords=EPISODE_METRIC_KEYS)
-        return DummyVecEnv([lambda: wrapped])
+        wrapped = Monitor(HumanInTheLoop(env, human=BATCHED, reward_mode=reward_mode), info_keywords=EPISODE_METRIC_KEYS)
+        return BatchedHuman(DummyVecEnv([lambda: wrapped]), human)
     return env
 
 

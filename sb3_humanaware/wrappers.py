@@ -1,15 +1,17 @@
 """``HumanInTheLoop``: the robot's single-agent view of a two-agent (robot + person) env.
 
-The person's policy acts inside ``step``; the robot gets a flat Box observation (so
-``PPO("MlpPolicy", env)`` works) and a reward chosen by ``reward_mode``; at episode end ``info``
-carries the paper's metrics. Wrap the env *outside* its TimeLimit (as ``gym.make`` returns it)
-and inside SB3's Monitor, e.g. ``make_vec_env(factory, monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})``.
+The robot gets a flat Box observation (so ``PPO("MlpPolicy", env)`` works) and a reward chosen by
+``reward_mode``; at episode end ``info`` carries the paper's metrics. The person's policy acts either
+inside ``step`` (a single env, or any VecEnv), or, with ``human="batched"``, once per vector step for all
+envs in a :class:`~sb3_humanaware.vec_env.BatchedHuman` above the VecEnv (the default of ``HumanAwarePPO``
+and the shipped configs). Wrap the env *outside* its TimeLimit (as ``gym.make`` returns it) and inside
+SB3's Monitor, e.g. ``make_vec_env(factory, monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})``.
 
 Data flow per step::
 
     robot action ──┐
     human policy(human obs) ──> two-agent env.step ──> robot obs ──> [robot obs | history | step/T]
-                                       └── info (task/human reward, features) ──> robot reward, metrics
+    (here, or batched above)           └── info (task/human reward, features) ──> robot reward, metrics
 """
 from __future__ import annotations
 
@@ -27,8 +29,15 @@ from sb3_humanaware.layout import ObservationLayout, task_joints
 
 REWARD_MODES = ("misaligned", "coopt", "estimated")
 HISTORY_LENGTH = 10
-_HUMAN_RNG_STREAM = 1  # the human's noise comes from SeedSequence([seed, 1]): independent of the env's own RNG
+#: ``HumanInTheLoop(human=BATCHED)``: the person acts in a BatchedHuman above the VecEnv, not in the env.
+BATCHED = "batched"
+_HUMAN_RNG_STREAM = 1  # an episode's human noise comes from SeedSequence([episode seed, 1]): not the env's own RNG
 _EPISODE_SEED_STREAM = 2  # the seeds of later episodes come from SeedSequence([seed, 2])
+
+
+def person_rng(episode_seed: int) -> np.random.Generator:
+    """The person's source of noise in the episode started with ``reset(seed=episode_seed)``."""
+    return np.random.default_rng([episode_seed, _HUMAN_RNG_STREAM])
 
 
 def episode_metric_keys(feature_names: Sequence[str] = PREFERENCE_FEATURES) -> tuple[str, ...]:
@@ -79,16 +88,22 @@ class HumanInTheLoop(gym.Wrapper):
     the person felt), ``episode_success`` (1.0/0.0, success at the last step), plus ``is_success`` for
     SB3's success rate. With a co-trained human every step carries ``info["human_transition"]``.
 
+    **The person**: a policy that acts inside :meth:`step`, or ``human="batched"``: then the person's policy runs in a
+    :class:`~sb3_humanaware.vec_env.BatchedHuman` above the VecEnv, this env steps two-agent actions
+    ``{"robot": a_r, "human": a_h}`` and observes ``{"robot": flat observation, "human": the person's observation}``
+    (the BatchedHuman shows the robot's part alone); everything else (history, rewards, metrics, seeds) stays here.
+
     **Episode seeds**: every episode starts from ``env.reset(seed=episode_seed)`` of the two-agent env: the seed
     given to :meth:`reset`, or (auto-resets) one drawn from a generator seeded by the last given seed. The
     reset info and the last step's info carry ``episode_seed``, so an episode can be replayed from the same
     start (e.g. with the same robot actions and another person, :class:`~sb3_humanaware.callbacks.UtilityInference`).
+    The person's noise in an episode comes from :func:`person_rng` of its seed, here or batched.
 
     The true weights reach only the human's reward and these metrics, never the observation.
 
     :param env: the two-agent env, e.g. ``gym.make("humanaware/FeedingSawyer-v0")``.
-    :param human: ``"co-trained"``, ``"frozen:<path>"``, ``"scripted"``, ``"still"`` or a
-        :class:`~sb3_humanaware.human.HumanPolicy`.
+    :param human: ``"co-trained"``, ``"frozen:<path>"``, ``"scripted"``, ``"still"``, a
+        :class:`~sb3_humanaware.human.HumanPolicy`, or ``"batched"`` (the person acts in a BatchedHuman).
     :param reward_mode: one of :data:`REWARD_MODES`.
     :param history_length: k, frames of joint history (0: none, and no step entry).
     :param episode_steps: the episode length T that normalises the step entry; by default
@@ -119,7 +134,10 @@ class HumanInTheLoop(gym.Wrapper):
             raise ValueError(f"unknown reward_mode {reward_mode!r}; valid modes: {list(REWARD_MODES)}")
         base = env.unwrapped
         self.reward_mode = reward_mode
-        self.human = make_human(human, base.task, env.observation_space["human"], env.action_space["human"])
+        #: whether the person acts in a BatchedHuman above the VecEnv (then :attr:`human` is None)
+        self.batched_person = isinstance(human, str) and human == BATCHED
+        self.human = (None if self.batched_person else
+                      make_human(human, base.task, env.observation_space["human"], env.action_space["human"]))
         self._joints = task_joints(base.task)
         self.feature_names = tuple(base.preference_feature_names)
         self.metric_keys = episode_metric_keys(self.feature_names)
@@ -132,8 +150,13 @@ class HumanInTheLoop(gym.Wrapper):
             if not episode_steps:
                 raise ValueError("the env has no max_episode_steps (make it with gym.make) and no episode_steps= was given")
         self.episode_steps = episode_steps
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
-        self.action_space = env.action_space["robot"]
+        robot_space = spaces.Box(-np.inf, np.inf, (self.layout.size,), np.float32)
+        if self.batched_person:
+            self.observation_space = spaces.Dict(robot=robot_space, human=env.observation_space["human"])
+            self.action_space = env.action_space
+        else:
+            self.observation_space = robot_space
+            self.action_space = env.action_space["robot"]
 
         self._estimate = np.zeros(len(self.feature_names))
         self._gate = 0.0
@@ -160,6 +183,9 @@ class HumanInTheLoop(gym.Wrapper):
 
     def set_human_parameters(self, parameters: Mapping[str, np.ndarray]) -> None:
         """Give the co-trained human the learner's latest parameters (a numpy state dict)."""
+        if self.batched_person:
+            raise TypeError("this env's person acts in a BatchedHuman above the VecEnv: give it the parameters there "
+                            "(sb3_humanaware.vec_env.push_human_parameters(venv, parameters))")
         if not isinstance(self.human, CoTrainedHuman):
             raise TypeError(f"set_human_parameters needs a co-trained human, this env's is {type(self.human).__name__}")
         self.human.set_parameters(parameters)
@@ -169,11 +195,11 @@ class HumanInTheLoop(gym.Wrapper):
         return self.human.learner_spec() if isinstance(self.human, CoTrainedHuman) else None
 
     # ----------------------------------------------------------------- gym API
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         if seed is not None:
-            self._rng = np.random.default_rng([seed, _HUMAN_RNG_STREAM])
             self._seeds = np.random.default_rng([seed, _EPISODE_SEED_STREAM])
         self.episode_seed = int(seed) if seed is not None else int(self._seeds.integers(2**31))
+        self._rng = person_rng(self.episode_seed)
         obs, info = self.env.reset(seed=self.episode_seed, options=options)
         info["episode_seed"] = self.episode_seed
         self._true_weights = self.env.unwrapped.true_preference_weights()
@@ -183,12 +209,18 @@ class HumanInTheLoop(gym.Wrapper):
         self._human_obs = obs["human"]
         return self._observation(obs), info
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         if self._human_obs is None:
             raise RuntimeError("step() called before reset()")
         human_obs = self._human_obs
-        if isinstance(self.human, CoTrainedHuman):
-            human_action, log_prob, value = self.human.decide(human_obs, self._rng)
+        if self.batched_person:
+            if not isinstance(action, Mapping) or set(action) != {"robot", "human"}:
+                raise ValueError("HumanInTheLoop(human='batched') steps two-agent actions {'robot': ..., 'human': ...} "
+                                 f"(a BatchedHuman above the VecEnv adds the person's), got {type(action).__name__}")
+            action, human_action = action["robot"], action["human"]
+        elif isinstance(self.human, CoTrainedHuman):
+            actions, log_probs, values = self.human.decide(human_obs[None], [self._rng])
+            human_action, log_prob, value = actions[0], float(log_probs[0]), float(values[0])
         else:
             human_action = self.human.act(human_obs, self._rng)
         space = self.env.action_space["human"]
@@ -236,11 +268,13 @@ class HumanInTheLoop(gym.Wrapper):
     def _frame(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return np.concatenate([obs["robot"][self._joints.robot], obs["human"][self._joints.human]])
 
-    def _observation(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+    def _observation(self, obs: dict[str, np.ndarray]) -> np.ndarray | dict[str, np.ndarray]:
         if not self.layout.has_history:
-            return np.asarray(obs["robot"], dtype=np.float32).copy()
-        step = np.array([self._steps / self.episode_steps], dtype=np.float32)
-        return np.concatenate([obs["robot"], self._history.ravel(), step]).astype(np.float32)
+            robot = np.asarray(obs["robot"], dtype=np.float32).copy()
+        else:
+            step = np.array([self._steps / self.episode_steps], dtype=np.float32)
+            robot = np.concatenate([obs["robot"], self._history.ravel(), step]).astype(np.float32)
+        return {"robot": robot, "human": obs["human"]} if self.batched_person else robot
 
 
 def _wraps_a_monitor(env: gym.Env) -> bool:

@@ -118,7 +118,25 @@ class FakeAssistiveEnv(gym.Env):
         return {"robot": robot, "human": human}
 
 
+class FakeEndsEarly(FakeAssistiveEnv):
+    """The fake env whose episodes end with success (terminated) after a random 10 … 79 steps, or before that
+    by its time limit (truncated at 60 steps, :data:`ENDS_EARLY_ID`), as the real envs end on success."""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        observation, info = super().reset(seed=seed, options=options)
+        self._length, self._t = int(self.np_random.integers(10, 80)), 0
+        return observation, info
+
+    def step(self, action: dict[str, np.ndarray]):
+        observation, reward, _, truncated, info = super().step(action)
+        self._t += 1
+        info["success"] = self._t >= self._length
+        return observation, reward, info["success"], truncated, info
+
+
 gym.register(FAKE_ID, entry_point=FakeAssistiveEnv, max_episode_steps=EPISODE_STEPS)
+ENDS_EARLY_ID = "humanaware_test/FakeEndsEarly-v0"
+gym.register(ENDS_EARLY_ID, entry_point=FakeEndsEarly, max_episode_steps=60)
 
 
 def make_fake(human: str = "co-trained", reward_mode: str = "misaligned", env_id: str = FAKE_ID, **env_kwargs: Any) -> gym.Env:

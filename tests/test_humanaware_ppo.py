@@ -34,7 +34,7 @@ def _progress(model: HumanAwarePPO, tmp_path) -> list[dict[str, str]]:
 
 def test_mlp_policy_from_an_id_a_two_agent_env_a_wrapped_env_and_a_vec_env():
     for env in (FAKE_ID, gym.make(FAKE_ID), HumanInTheLoop(gym.make(FAKE_ID), "co-trained", "estimated"), _vec()):
-        model = HumanAwarePPO("MlpPolicy", env, **SMALL, seed=0)
+        model = HumanAwarePPO("MlpPolicy", env, **SMALL, seed=0, n_envs=1)  # (an id's default, 2 workers: test_vec_env)
         assert model.policy.features_extractor.features_dim == 25 + 4
         assert model.human_learner is not None
     model.learn(400)
@@ -53,7 +53,7 @@ def test_wrong_envs_and_settings_get_clear_messages():
     for kwargs, message in (({"foresight": "far"}, "foresight"), ({"predictor": "lstm"}, "predictor"),
                             ({"anticipation_interval": 0}, "anticipation_interval"), ({"merge_ratio": 2.0}, "merge_ratio")):
         with pytest.raises(ValueError, match=message):
-            HumanAwarePPO("MlpPolicy", FAKE_ID, **kwargs)
+            HumanAwarePPO("MlpPolicy", FAKE_ID, n_envs=1, **kwargs)
     model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL)
     with pytest.raises(ValueError, match="HumanCoTraining"):
         model.learn(200, callback=HumanCoTraining())

@@ -112,13 +112,20 @@ def test_co_trained_human_scores_its_actions_like_its_policy():
     th.manual_seed(0)
     policy = HumanActorCriticPolicy(HUMAN_OBS, HUMAN_ACT, ConstantSchedule(3e-4), **human.policy_kwargs)
     human.set_parameters({k: v.numpy() for k, v in policy.state_dict().items()})
-    obs = np.random.default_rng(1).normal(size=23).astype(np.float32)
-    action, log_prob, value = human.decide(obs, np.random.default_rng(7))
-    again, *_ = human.decide(obs, np.random.default_rng(7))
-    np.testing.assert_array_equal(action, again)  # the noise comes from the given rng only
+    obs = np.random.default_rng(1).normal(size=(3, 23)).astype(np.float32)
+    rngs = lambda: [np.random.default_rng(seed) for seed in (7, 8, 9)]  # noqa: E731
+    actions, log_probs, values = human.decide(obs, rngs())
+    assert actions.shape == (3, 4) and log_probs.shape == values.shape == (3,)
+    again, *_ = human.decide(obs, rngs())
+    np.testing.assert_array_equal(actions, again)  # the noise comes from the given rngs only
     with th.no_grad():
-        values, log_probs, _ = policy.evaluate_actions(th.as_tensor(obs[None]), th.as_tensor(action[None]))
-    assert log_prob == pytest.approx(log_probs.item(), rel=1e-5) and value == pytest.approx(values.item(), rel=1e-5)
+        expected_values, expected_log_probs, _ = policy.evaluate_actions(th.as_tensor(obs), th.as_tensor(actions))
+    np.testing.assert_allclose(log_probs, expected_log_probs.numpy(), rtol=1e-5)
+    np.testing.assert_allclose(values, expected_values.numpy().ravel(), rtol=1e-5)
+    for i, rng in enumerate(rngs()):  # each row as if it were decided alone, with its own env's rng
+        action, log_prob, value = human.decide(obs[i:i + 1], [rng])
+        np.testing.assert_allclose(action[0], actions[i], rtol=1e-6, atol=1e-6)
+        assert log_prob[0] == pytest.approx(log_probs[i], rel=1e-5) and value[0] == pytest.approx(values[i], rel=1e-5)
     assert human.learner_spec()["policy_kwargs"]["log_std_init"] == -0.5
 
 
@@ -151,6 +158,9 @@ def test_frozen_human_acts_with_the_saved_policy(saved_human):
     sampled = [FrozenHuman(saved_human).act(obs, np.random.default_rng(3)) for _ in range(2)]
     np.testing.assert_array_equal(*sampled)
     assert not np.allclose(sampled[0], mean)
+    batch = FrozenHuman(saved_human).act_batch(np.stack([obs, -obs]), [np.random.default_rng(3), np.random.default_rng(4)])
+    np.testing.assert_allclose(batch[0], sampled[0], rtol=1e-6, atol=1e-6)  # one forward for both rows, each its own noise
+    np.testing.assert_allclose(batch[1], FrozenHuman(saved_human).act(-obs, np.random.default_rng(4)), rtol=1e-6, atol=1e-6)
     env = HumanInTheLoop(gym.make(FAKE_ID), human=f"frozen:{saved_human}")
     env.reset(seed=0)
     assert "human_transition" not in env.step(env.action_space.sample())[4]  # frozen: nothing to learn

@@ -17,7 +17,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, HumanCoTraining, HumanInTheLoop
+from sb3_humanaware import EPISODE_METRIC_KEYS, BatchedHuman, HumanCoTraining, HumanInTheLoop, make_human_vec_env
 
 pytestmark = pytest.mark.filterwarnings("ignore:the co-trained human acts with its untrained")
 
@@ -238,18 +238,30 @@ class RecordSteps(BaseCallback):
         return True
 
 
-def co_train(vec_env_cls, seed: int = 3, steps: int = 300, factory=make_fake, **callback_kwargs):
-    venv = make_vec_env(factory, n_envs=2, seed=seed, vec_env_cls=vec_env_cls)
-    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=seed)
+def per_env(factory=make_fake):
+    """Two envs, the person inside each (``factory`` builds one)."""
+    return lambda vec_env_cls, seed: make_vec_env(factory, n_envs=2, seed=seed, vec_env_cls=vec_env_cls)
+
+
+def batched(env_id: str = FAKE_ID, **env_kwargs):
+    """Two envs, the person batched above them."""
+    return lambda vec_env_cls, seed: make_human_vec_env(env_id, n_envs=2, seed=seed, vec_env_cls=vec_env_cls,
+                                                        env_kwargs=env_kwargs)
+
+
+def co_train(vec_env_cls, seed: int = 3, steps: int = 300, make=per_env(), **callback_kwargs):
+    model = PPO("MlpPolicy", make(vec_env_cls, seed), n_steps=64, batch_size=64, n_epochs=2, seed=seed)
     record, human = RecordSteps(), HumanCoTraining(**callback_kwargs)
     model.learn(steps, callback=[human, record])
     return model, human, record
 
 
-@pytest.mark.parametrize("factory, steps", [(make_fake, 300), (make_feeding, 256)])
-def test_subproc_run_equals_dummy_run_step_for_step(factory, steps):
-    dummy = co_train(DummyVecEnv, steps=steps, factory=factory, n_steps=100)
-    subproc = co_train(SubprocVecEnv, steps=steps, factory=factory, n_steps=100)
+@pytest.mark.parametrize("make, steps", [(per_env(), 300), (per_env(make_feeding), 256),
+                                         (batched("humanaware/FeedingSawyer-v0", preference="setting1"), 256)],
+                         ids=["per-env-fake", "per-env-feeding", "batched-feeding"])
+def test_subproc_run_equals_dummy_run_step_for_step(make, steps):
+    dummy = co_train(DummyVecEnv, steps=steps, make=make, n_steps=100)
+    subproc = co_train(SubprocVecEnv, steps=steps, make=make, n_steps=100)
     for run in (dummy, subproc):
         run[0].get_env().close()
     for a, b in zip(dummy[2].rewards, subproc[2].rewards, strict=True):
@@ -262,8 +274,17 @@ def test_subproc_run_equals_dummy_run_step_for_step(factory, steps):
         assert th.equal(tensor, subproc_parameters[name]), name
 
 
-def test_buffer_holds_what_the_workers_acted_on_and_bootstraps_truncations():
-    model, human, record = co_train(DummyVecEnv, steps=512, n_steps=300)  # 256 steps per env: not trained yet
+def test_the_learner_gets_the_same_data_from_a_batched_person_as_from_one_in_each_env():
+    runs = [co_train(DummyVecEnv, steps=512, make=make, n_steps=300) for make in (per_env(), batched())]
+    inside, above = (run[1].human_model.rollout_buffer for run in runs)  # 256 steps per env: not trained yet
+    assert inside.pos == above.pos == 256
+    for name in ("observations", "actions", "rewards", "episode_starts", "values", "log_probs"):
+        np.testing.assert_allclose(getattr(above, name), getattr(inside, name), rtol=1e-4, atol=1e-4, err_msg=name)
+
+
+@pytest.mark.parametrize("make", [per_env(), batched()], ids=["per-env", "batched"])
+def test_buffer_holds_what_the_person_acted_on_and_bootstraps_truncations(make):
+    model, human, record = co_train(DummyVecEnv, steps=512, make=make, n_steps=300)  # 256 steps per env: not trained yet
     learner = human.human_model
     buffer = learner.rollout_buffer
     assert buffer.pos == 256 and learner._n_updates == 0
@@ -281,15 +302,18 @@ def test_buffer_holds_what_the_workers_acted_on_and_bootstraps_truncations():
     assert buffer.rewards[198, 0] == pytest.approx(record.infos[198][0]["human_transition"].reward)
 
 
-def test_workers_get_the_new_parameters_and_the_robot_logger_gets_human_scalars(tmp_path):
-    venv = make_vec_env(make_fake, n_envs=2, seed=0)
+@pytest.mark.parametrize("make", [per_env(), batched()], ids=["per-env", "batched"])
+def test_the_person_gets_the_new_parameters_and_the_robot_logger_gets_human_scalars(make, tmp_path):
+    venv = make(DummyVecEnv, 0)
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0)
     model.set_logger(configure(str(tmp_path), ["csv", "tensorboard"]))
     human = HumanCoTraining(n_steps=100)
     model.learn(512, callback=human)
     learner = human.human_model.policy.state_dict()
-    for worker in venv.get_attr("human"):
-        for name, tensor in worker.policy.state_dict().items():
+    assert human.human_model._n_updates > 0
+    persons = [venv.human] if isinstance(venv, BatchedHuman) else venv.get_attr("human")
+    for person in persons:
+        for name, tensor in person.policy.state_dict().items():
             assert th.equal(tensor, learner[name]), name
     with open(tmp_path / "progress.csv") as f:
         columns = next(csv.reader(f))

@@ -1,0 +1,196 @@
+"""BatchedHuman: the person batched over the envs equals the person inside each env; auto-resets; HumanAwarePPO's default."""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from fake_env import ENDS_EARLY_ID, FAKE_ID, one_torch_thread  # noqa: F401
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.utils import ConstantSchedule
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+from sb3_humanaware import BatchedHuman, HumanActorCriticPolicy, HumanAwarePPO, HumanInTheLoop, make_human_vec_env
+from sb3_humanaware.callbacks import placeholder_env
+from sb3_humanaware.human import HUMAN_POLICY_KWARGS
+from sb3_humanaware.vec_env import push_human_parameters
+
+HUMAN_OBS = gym.spaces.Box(-np.inf, np.inf, (23,), np.float32)
+HUMAN_ACT = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+CLOSE = {"rtol": 1e-5, "atol": 1e-5}  # a batched matrix product rounds differently from one row at a time (~1e-7)
+
+
+def person_parameters(seed: int = 0) -> dict[str, np.ndarray]:
+    """The parameters of a person's policy, initialised from ``seed`` (a stand-in for a learner's update)."""
+    th.manual_seed(seed)
+    policy = HumanActorCriticPolicy(HUMAN_OBS, HUMAN_ACT, ConstantSchedule(3e-4), **HUMAN_POLICY_KWARGS)
+    return {name: tensor.numpy() for name, tensor in policy.state_dict().items()}
+
+
+@pytest.fixture(scope="module")
+def frozen_path(tmp_path_factory) -> str:
+    """A saved person (a PPO zip) with parameters of its own."""
+    path = tmp_path_factory.mktemp("frozen") / "human.zip"
+    spec = {"observation_space": HUMAN_OBS, "action_space": HUMAN_ACT}
+    model = PPO(HumanActorCriticPolicy, placeholder_env(spec, 1), policy_kwargs=HUMAN_POLICY_KWARGS, seed=4)
+    model.save(path)
+    return str(path)
+
+
+def per_env(env_id: str, human: str, n_envs: int = 2, seed: int = 3):
+    return make_vec_env(lambda: HumanInTheLoop(gym.make(env_id), human=human), n_envs=n_envs, seed=seed)
+
+
+def run(venv, steps: int, seed: int = 0) -> list[tuple]:
+    """Step ``venv`` with the same random robot actions; every step's (obs, rewards, dones, infos)."""
+    rng = np.random.default_rng(seed)
+    steps_seen = [(venv.reset(), None, None, [dict(info) for info in venv.reset_infos])]
+    for _ in range(steps):
+        actions = rng.uniform(-1, 1, (venv.num_envs, 7)).astype(np.float32)
+        steps_seen.append(venv.step(actions))
+    venv.close()
+    return steps_seen
+
+
+def assert_same_steps(expected: list[tuple], actual: list[tuple]) -> None:
+    for (obs_a, rew_a, done_a, infos_a), (obs_b, rew_b, done_b, infos_b) in zip(expected, actual, strict=True):
+        np.testing.assert_allclose(obs_b, obs_a, **CLOSE)
+        if rew_a is not None:
+            np.testing.assert_allclose(rew_b, rew_a, **CLOSE)
+            np.testing.assert_array_equal(done_b, done_a)
+        for info_a, info_b in zip(infos_a, infos_b, strict=True):
+            assert info_a.get("episode_seed") == info_b.get("episode_seed")
+            assert ("terminal_observation" in info_a) == ("terminal_observation" in info_b)
+            if "terminal_observation" in info_a:
+                np.testing.assert_allclose(info_b["terminal_observation"], info_a["terminal_observation"], **CLOSE)
+            assert ("human_transition" in info_a) == ("human_transition" in info_b)
+            if "human_transition" in info_a:
+                for field, a, b in zip(info_a["human_transition"]._fields, info_a["human_transition"], info_b["human_transition"]):
+                    np.testing.assert_allclose(np.asarray(b, dtype=np.float64), np.asarray(a, dtype=np.float64),
+                                               err_msg=field, **CLOSE)
+
+
+# ---------------------------------------------------------------------------------------- batched = per env
+@pytest.mark.parametrize("env_id", [FAKE_ID, ENDS_EARLY_ID])
+@pytest.mark.parametrize("human", ["co-trained", "frozen", "scripted", "still"])
+def test_the_batched_person_acts_as_the_person_inside_each_env(env_id, human, frozen_path):
+    """Same seeds, same robot actions: the same trajectories, auto-resets (success and time limit) included."""
+    name = f"frozen:{frozen_path}" if human == "frozen" else human
+    inside = per_env(env_id, name)
+    batched = make_human_vec_env(env_id, n_envs=2, human=name, seed=3, vec_env_cls=DummyVecEnv)
+    if human == "co-trained":
+        inside.env_method("set_human_parameters", person_parameters())
+        push_human_parameters(batched, person_parameters())
+    expected, actual = run(inside, 450), run(batched, 450)
+    assert_same_steps(expected, actual)
+    dones = np.array([step[2] for step in expected[1:]])
+    assert dones.sum(axis=0).min() >= 2  # auto-resets in each env
+    if env_id == ENDS_EARLY_ID:
+        ends = [(info["TimeLimit.truncated"], info["success"]) for step in actual[1:] for info, done in zip(step[3], step[2]) if done]
+        assert {(False, True), (True, False)} <= set(ends)  # episodes end by success and by the time limit
+    if human in ("scripted", "still"):  # no torch: bit for bit
+        for a, b in zip(expected, actual):
+            np.testing.assert_array_equal(a[0], b[0])
+
+
+def test_batched_transitions_feed_the_learner_what_it_needs_at_every_kind_of_episode_end():
+    venv = make_human_vec_env(ENDS_EARLY_ID, n_envs=2, seed=1, vec_env_cls=DummyVecEnv)
+    push_human_parameters(venv, person_parameters())
+    observation = venv.reset()
+    assert observation.shape == (2, 25 + 10 * 11 + 1) and venv.observation_space.shape == observation.shape[1:]
+    previous, kinds = [None, None], set()
+    for _ in range(150):
+        observation, _, dones, infos = venv.step(np.zeros((2, 7), dtype=np.float32))
+        for i, info in enumerate(infos):
+            transition = info["human_transition"]
+            assert transition.episode_start == (previous[i] is None or previous[i].done) and transition.done == dones[i]
+            if previous[i] is not None and not previous[i].done:  # an episode goes on from where the last step left it
+                np.testing.assert_array_equal(transition.observation, previous[i].next_observation)
+            if previous[i] is not None and previous[i].done:  # the new episode starts elsewhere
+                assert not np.array_equal(transition.observation, previous[i].next_observation)
+            assert transition.reward == pytest.approx(info["human_reward"])
+            if dones[i]:
+                kinds.add("truncated" if transition.truncated else "terminated")
+                assert transition.truncated == info["TimeLimit.truncated"] and transition.truncated != info["success"]
+                assert info["terminal_observation"].shape == observation.shape[1:]  # the robot's part, for SB3
+                assert info["terminal_observation"][-1] > 0  # the step entry of a last observation, not a first one
+                assert observation[i][-1] == 0.0  # the next episode's first observation
+            previous[i] = transition
+    assert kinds == {"terminated", "truncated"}
+    venv.close()
+
+
+def test_an_auto_reset_episode_replays_from_its_seed_with_the_same_person():
+    """The person's noise follows the episode's seed, so the second episode of an env replays alone."""
+    venv = make_human_vec_env(ENDS_EARLY_ID, n_envs=1, seed=5, vec_env_cls=DummyVecEnv)
+    push_human_parameters(venv, person_parameters())
+    venv.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, (120, 1, 7)).astype(np.float32)
+    seeds, transitions, robot_actions = [], [], []
+    for action in actions:
+        _, _, done, info = venv.step(action)
+        if len(seeds) == 1:
+            transitions.append(info[0]["human_transition"].action)
+            robot_actions.append(action[0])
+        if done[0]:
+            seeds.append(venv.reset_infos[0]["episode_seed"])
+            if len(seeds) == 2:
+                break
+    venv.close()
+    alone = HumanInTheLoop(gym.make(ENDS_EARLY_ID), human="co-trained")
+    alone.set_human_parameters(person_parameters())
+    alone.reset(seed=seeds[0])
+    for action, expected in zip(robot_actions, transitions, strict=True):
+        info = alone.step(action)[4]
+        np.testing.assert_allclose(info["human_transition"].action, expected, **CLOSE)
+
+
+def test_dummy_and_subproc_batched_runs_are_the_same_step_for_step():
+    runs = []
+    for cls in (DummyVecEnv, SubprocVecEnv):
+        venv = make_human_vec_env(ENDS_EARLY_ID, n_envs=2, seed=2, vec_env_cls=cls)
+        push_human_parameters(venv, person_parameters())
+        runs.append(run(venv, 200))
+    for (obs_a, rew_a, done_a, infos_a), (obs_b, rew_b, done_b, infos_b) in zip(*runs, strict=True):
+        np.testing.assert_array_equal(obs_a, obs_b)
+        if rew_a is not None:
+            np.testing.assert_array_equal(np.float32(rew_a), np.float32(rew_b))  # (SB3's Dummy keeps float32 rewards)
+            np.testing.assert_array_equal(done_a, done_b)
+            for a, b in zip(infos_a, infos_b):
+                np.testing.assert_array_equal(a["human_transition"].action, b["human_transition"].action)
+
+
+# ---------------------------------------------------------------------------------------- wiring and errors
+def test_human_aware_ppo_from_an_id_runs_two_subproc_workers_and_keeps_the_rollout_length():
+    model = HumanAwarePPO("MlpPolicy", "humanaware/FeedingSawyer-v0", seed=0)
+    assert isinstance(model.env, BatchedHuman) and isinstance(model.env.venv, SubprocVecEnv)
+    assert model.env.num_envs == 2 and model.n_steps * model.n_envs == 4000
+    assert model.human_learner.n_steps * model.n_envs == 4000
+    model.env.close()
+    single = HumanAwarePPO("MlpPolicy", FAKE_ID, n_envs=1)
+    assert isinstance(single.env.venv, DummyVecEnv) and single.n_steps == 4000
+
+
+def test_misuse_gets_clear_messages():
+    with pytest.raises(ValueError, match="human='batched'"):
+        BatchedHuman(per_env(FAKE_ID, "still"))
+    env = HumanInTheLoop(gym.make(FAKE_ID), human="batched")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"two-agent actions \{'robot'"):
+        env.step(np.zeros(7, dtype=np.float32))
+    with pytest.raises(TypeError, match="BatchedHuman"):
+        env.set_human_parameters(person_parameters())
+    with pytest.raises(TypeError, match="StillHuman"):
+        make_human_vec_env(FAKE_ID, n_envs=1, human="still").set_human_parameters(person_parameters())
+    with pytest.raises(RuntimeError, match="before reset"):
+        make_human_vec_env(FAKE_ID, n_envs=1).step(np.zeros((1, 7), dtype=np.float32))
+
+
+def test_vec_normalize_goes_above_the_batched_person():
+    venv = VecNormalize(make_human_vec_env(FAKE_ID, n_envs=2, human="still", seed=0, vec_env_cls=DummyVecEnv))
+    assert venv.reset().shape == (2, *venv.observation_space.shape)
+    for _ in range(200):
+        _, _, dones, infos = venv.step(np.zeros((2, 7), dtype=np.float32))
+    assert dones.all() and infos[0]["terminal_observation"].shape == venv.observation_space.shape
+    venv.close()

@@ -108,7 +108,7 @@ def validate_entry(algo: str, entry: dict[str, Any], where: str = "entry") -> No
     for key in ("gamma", "gae_lambda", "merge_ratio"):
         if key in entry:
             _check(where, key, entry[key], lambda v: v <= 1, "a number in [0, 1]")
-    for key in ("env_wrapper", "callback"):
+    for key in ("env_wrapper", "vec_env_wrapper", "callback"):
         if key in entry:
             _check(where, key, entry[key], _is_dotted_list, "a dotted path or a list of paths / {path: {kwargs}}")
 

@@ -8,6 +8,8 @@ checkpoints, evaluation, ``enjoy``). It also
 - adds ``--gym-packages humanaware_envs`` (the env ids) and, for ``train`` without ``--conf-file``, the
   packaged hyperparameter file of the algorithm; a given or packaged file is checked first with
   :func:`~sb3_humanaware.configs.load_entry` (safe YAML, unknown keys and bad values named);
+- for our algorithms, unless given: ``--num-threads 1`` (small networks train faster on one torch thread) and,
+  for an entry with ``n_envs`` > 1, ``--vec-env subproc`` (the envs step in parallel, one worker per core);
 - continues the step counter when resuming with ``-i checkpoint.zip`` (rl_zoo3 would restart it at 0,
   which would also restart HumanAwarePPO's schedule): ``-n`` is then the number of *further* steps.
 
@@ -70,7 +72,13 @@ def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
         check_env_id(known.env)
         if known.conf_file is None:
             arguments += ["--conf-file", str(default_config(known.algo))]
-        load_entry(known.algo, known.env, known.conf_file)
+        entry = load_entry(known.algo, known.env, known.conf_file)
+        if known.num_threads is None:
+            arguments += ["--num-threads", "1"]
+        n_envs = next((int(item.partition(":")[2]) for item in known.hyperparams if item.startswith("n_envs:")),
+                      entry.get("n_envs", 1))
+        if known.vec_env is None and n_envs > 1:
+            arguments += ["--vec-env", "subproc"]
     return arguments
 
 
@@ -79,6 +87,9 @@ def _train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--algo")
     parser.add_argument("--env")
     parser.add_argument("-conf", "--conf-file", dest="conf_file")
+    parser.add_argument("--num-threads", dest="num_threads")
+    parser.add_argument("--vec-env", dest="vec_env")
+    parser.add_argument("-params", "--hyperparams", dest="hyperparams", nargs="+", default=[])
     return parser
 
 

@@ -53,6 +53,16 @@ def test_mean_ci_uses_student_t():
     assert mean == 2.0 and half == pytest.approx(4.303 * 1.0 / np.sqrt(3), rel=1e-3)
 
 
+def test_zoo_trains_our_algorithms_on_both_cores_unless_told_otherwise():
+    base = ["--algo", "humanaware_ppo", "--env", ENV]
+    arguments = zoo.prepare_arguments("train", base)
+    assert arguments[-4:] == ["--num-threads", "1", "--vec-env", "subproc"]  # the packaged entry has n_envs: 2
+    assert "--vec-env" not in zoo.prepare_arguments("train", [*base, "-params", "n_envs:1"])
+    told = zoo.prepare_arguments("train", [*base, "--vec-env", "dummy", "--num-threads", "2"])
+    assert told.count("--vec-env") == told.count("--num-threads") == 1
+    assert "--vec-env" not in zoo.prepare_arguments("train", ["--algo", "td3", "--env", ENV])  # TD3: one env
+
+
 def test_rl_zoo_train_and_enjoy_with_our_algorithm(tmp_path):
     zoo.main(["train", "--algo", "humanaware_ppo", "--env", ENV, "-n", "400", "-f", str(tmp_path), "--eval-freq", "-1",
               "-params", "n_steps:200", "batch_size:100", "n_epochs:1"])

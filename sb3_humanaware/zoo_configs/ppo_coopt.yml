@@ -3,8 +3,8 @@
 default: &defaults
   n_timesteps: !!float 2.4e6
   policy: MlpPolicy
-  n_envs: 1
-  n_steps: 4000
+  n_envs: 2  # SubprocVecEnv workers (sb3_humanaware.zoo picks them), the person batched above
+  n_steps: 2000  # per env: 4000 steps per rollout in all, as method.md §3
   batch_size: 250
   n_epochs: 10
   learning_rate: !!float 3e-4
@@ -17,9 +17,12 @@ default: &defaults
     preference: setting1
   env_wrapper:
     - sb3_humanaware.wrappers.HumanInTheLoop:
-        human: co-trained
+        human: batched
         reward_mode: coopt
         history_length: 0
+  vec_env_wrapper:
+    - sb3_humanaware.vec_env.BatchedHuman:
+        human: co-trained
   callback:
     - sb3_humanaware.callbacks.HumanCoTraining
     - sb3_humanaware.callbacks.EpisodeMetrics

@@ -17,7 +17,7 @@ from sb3_humanaware.sweep import grid
 from sb3_humanaware.tables import make_table
 
 ENV = "humanaware/FeedingSawyer-v0"
-TINY = ["n_steps:200", "batch_size:100", "n_epochs:1"]
+TINY = ["n_steps:100", "batch_size:100", "n_epochs:1"]  # 200 steps per rollout over the configs' 2 envs
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 

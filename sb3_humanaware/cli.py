@@ -13,7 +13,7 @@ from typing import Any
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware.configs import ALGORITHMS, ConfigError
-from sb3_humanaware.evaluation import summary_markdown
+from sb3_humanaware.evaluation import describe_protocol, summary_markdown
 from sb3_humanaware.files import write_atomically
 from sb3_humanaware.runs import RunSpec, evaluate_run, load_run_model, read_spec, run_human, train_run
 
@@ -46,6 +46,10 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+_DETERMINISTIC_HELP = ("the robot's mean action, for every algorithm (default: sampled from the policy, as the paper; "
+                       "TD3 and MADDPG act without exploration noise either way)")
+
+
 def _spec(args: argparse.Namespace, seed: int) -> RunSpec:
     return RunSpec(algo=args.algo, env=args.env, setting=args.setting, seed=seed, timesteps=args.timesteps,
                    name=args.name, params=_params(args.params), config=args.config)
@@ -60,8 +64,8 @@ def _run(args: argparse.Namespace) -> None:
     from sb3_humanaware import plots
 
     folder = train_run(_spec(args, args.seed), args.runs, save_freq=args.save_freq, progress=not args.no_progress)
-    record = evaluate_run(folder, episodes=args.episodes)
-    print(f"\n{args.algo} on {args.env} ({args.setting}), {args.episodes} evaluation episodes with the co-trained person:\n")
+    record = evaluate_run(folder, episodes=args.episodes, deterministic=args.deterministic)
+    print(f"\n{args.algo} on {args.env} ({args.setting}), {describe_protocol(record['protocol'])}:\n")
     print(summary_markdown(record["summary"]))
     print(f"learning curves: {plots.learning_curves(folder, folder / 'curves.png')}")
     if args.algo == "humanaware_ppo" and _params(args.params).get("utility", True):
@@ -73,7 +77,7 @@ def _eval(args: argparse.Namespace) -> None:
                           deterministic=args.deterministic)
     table = summary_markdown(record["summary"])
     spec = read_spec(args.run)
-    print(f"{spec.label} on {spec.env} ({spec.setting}, seed {spec.seed}), {args.episodes} episodes, human={args.human}:\n")
+    print(f"{spec.label} on {spec.env} ({spec.setting}, seed {spec.seed}), {describe_protocol(record['protocol'])}:\n")
     print(table)
     if args.markdown:
         write_atomically(args.markdown, table)
@@ -84,7 +88,7 @@ def _eval(args: argparse.Namespace) -> None:
 def _table(args: argparse.Namespace) -> None:
     from sb3_humanaware.tables import collect, make_table
 
-    text = make_table(args.table, collect(args.runs))
+    text = make_table(args.table, collect(args.runs), strict=args.strict)
     print(text)
     if args.out:
         write_atomically(args.out, text)
@@ -128,6 +132,7 @@ def parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="train, evaluate and plot one run (the README's main job)")
     _run_arguments(run)
     run.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
+    run.add_argument("--deterministic", action="store_true", help=_DETERMINISTIC_HELP)
     run.set_defaults(handler=_run)
 
     evaluate = commands.add_parser("eval", help="evaluate a run's final model: the paper's columns, mean ± 95%% CI")
@@ -135,7 +140,7 @@ def parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=int, default=20)
     evaluate.add_argument("--human", default="co-trained", help="co-trained (saved with the run), scripted, still, frozen:<path>")
     evaluate.add_argument("--seed", type=int, default=1000, help="seed of the first episode (then +1, …)")
-    evaluate.add_argument("--deterministic", action="store_true", help="mean robot actions (default: sampled, as the paper)")
+    evaluate.add_argument("--deterministic", action="store_true", help=_DETERMINISTIC_HELP)
     evaluate.add_argument("--csv", help="write the per-episode metrics here")
     evaluate.add_argument("--markdown", help="write the summary table here")
     evaluate.set_defaults(handler=_eval)
@@ -144,6 +149,9 @@ def parser() -> argparse.ArgumentParser:
     table.add_argument("--runs", default="runs")
     table.add_argument("--table", type=int, default=1, choices=range(1, 6))
     table.add_argument("--out", help="write the Markdown here")
+    table.add_argument("--strict", action="store_true",
+                       help="refuse rows that lack a preference setting or hold different seeds per setting "
+                            "(default: mark them with !)")
     table.set_defaults(handler=_table)
 
     plot = commands.add_parser("plot", help="learning curves of the runs, or a run's preference-estimate trajectory")

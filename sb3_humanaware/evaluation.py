@@ -3,7 +3,8 @@
 Columns (per episode, then mean ± 95 % confidence interval over episodes): the person's reward
 (task + true preference), the weighted penalties of particle hits, force on non-target and high forces
 (Σ_t w_i φ_i with the true weights, in reward units, as the paper reports them), the other two
-penalties, and the success rate. Actions are sampled, as in the paper, unless ``deterministic``.
+penalties, and the success rate. Actions are sampled, as in the paper, unless ``deterministic``; episodes end
+at success, as in the paper, unless the env is made with ``terminate_on_success=False``.
 """
 from __future__ import annotations
 
@@ -35,6 +36,11 @@ _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2
         2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
 
 
+def t_quantile_95(dof: int) -> float:
+    """The two-sided 95 % Student-t quantile for ``dof`` >= 1 degrees of freedom."""
+    return _T95[dof - 1] if dof <= len(_T95) else 1.96
+
+
 def mean_ci(values: Iterable[float]) -> tuple[float, float]:
     """Mean and the half-width of its 95 % Student-t confidence interval (0 for a single value)."""
     array = np.asarray(list(values), dtype=np.float64)
@@ -42,8 +48,26 @@ def mean_ci(values: Iterable[float]) -> tuple[float, float]:
         return math.nan, math.nan
     if len(array) == 1:
         return float(array[0]), 0.0
-    t = _T95[len(array) - 2] if len(array) - 1 <= len(_T95) else 1.96
-    return float(array.mean()), float(t * array.std(ddof=1) / math.sqrt(len(array)))
+    return float(array.mean()), float(t_quantile_95(len(array) - 1) * array.std(ddof=1) / math.sqrt(len(array)))
+
+
+def evaluation_protocol(env: gym.Env, human: str, episodes: int, deterministic: bool) -> dict[str, Any]:
+    """How a run was evaluated, as ``eval.json`` records it and ``table`` compares it."""
+    return {"human": human, "episodes": episodes, "actions": "deterministic" if deterministic else "sampled",
+            "terminate_on_success": bool(env.unwrapped.terminate_on_success)}
+
+
+def legacy_protocol(record: dict[str, Any]) -> dict[str, Any]:
+    """The protocol of an ``eval.json`` written before protocols were recorded (0.3.0: episodes ran 200 steps)."""
+    return {"human": record.get("human", "co-trained"), "episodes": len(record["episodes"]),
+            "actions": "deterministic" if record.get("deterministic") else "sampled", "terminate_on_success": False}
+
+
+def describe_protocol(protocol: dict[str, Any], timesteps: int | None = None) -> str:
+    """A protocol in words, e.g. '20 episodes, person co-trained, sampled actions, episodes end on success'."""
+    ending = "episodes end on success" if protocol["terminate_on_success"] else "episodes run to the time limit"
+    text = f"{protocol['episodes']} episodes, person {protocol['human']}, {protocol['actions']} actions, {ending}"
+    return text + (f", trained {timesteps} steps" if timesteps is not None else "")
 
 
 def model_human(model: Any) -> HumanPolicy | None:
@@ -77,7 +101,12 @@ def evaluate(
     seed: int = 1000,
     deterministic: bool = False,
 ) -> list[dict[str, float]]:
-    """Run ``episodes`` episodes (seeds ``seed``, ``seed + 1``, …); one row of metrics per episode."""
+    """Run ``episodes`` episodes (seeds ``seed``, ``seed + 1``, …); one row of metrics per episode.
+
+    :param deterministic: the robot's mean action instead of a sample from its policy, for every algorithm alike
+        (TD3 and MADDPG have deterministic actors, so they act the same either way; exploration noise is never
+        part of an evaluation). An episode ends at success or at the time limit, as ``env`` is made.
+    """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     rows = []

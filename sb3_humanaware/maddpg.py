@@ -157,8 +157,12 @@ class MADDPG:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
-        """The robot's action, SB3-style (so evaluation and videos treat it like any robot model)."""
-        return self.act("robot", observation, explore=not deterministic), None
+        """The robot's action, SB3-style (so evaluation and videos treat it like any robot model).
+
+        The actor is deterministic, so ``deterministic`` changes nothing: the exploration noise belongs to
+        training only, as in SB3's ``TD3.predict``. Sampled and deterministic evaluations of MADDPG agree.
+        """
+        return self.act("robot", observation, explore=False), None
 
     def human_policy(self) -> HumanPolicy:
         """The learnt person as a :class:`~sb3_humanaware.human.HumanPolicy` (for ``HumanInTheLoop``)."""

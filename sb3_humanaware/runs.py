@@ -29,7 +29,9 @@ from stable_baselines3.common.logger import configure
 
 from sb3_humanaware import zoo
 from sb3_humanaware.configs import ALGORITHMS, ZOO_KEYS, ConfigError, check_env_id, load_entry, validate_entry
-from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, results_record, rows_csv
+from sb3_humanaware.evaluation import (
+    evaluate, evaluation_env, evaluation_protocol, model_human, results_record, rows_csv,
+)
 from sb3_humanaware.files import write_atomically
 from sb3_humanaware.maddpg import MADDPG
 
@@ -182,8 +184,9 @@ def evaluate_run(folder: str | Path, episodes: int = 20, human: str = "co-traine
     model = load_run_model(folder)
     env = evaluation_env(spec.env, spec.setting, model, run_human(folder, model, human))
     rows = evaluate(model, env, episodes=episodes, seed=seed, deterministic=deterministic)
+    protocol = evaluation_protocol(env, human, episodes, deterministic)
     env.close()
-    record = results_record(rows, run=asdict(spec), human=human, seed=seed, deterministic=deterministic)
+    record = results_record(rows, run=asdict(spec), protocol=protocol, seed=seed)
     write_atomically(folder / "eval.json", json.dumps(record, indent=2))
     write_atomically(folder / "eval_episodes.csv", rows_csv(rows))
     return record

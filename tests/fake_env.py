@@ -37,12 +37,15 @@ class FakeAssistiveEnv(gym.Env):
     :param task: ``feeding`` or ``bed_bathing`` (the sizes and joint slices of the real tasks).
     :param preference: a named preference setting.
     :param preference_weights: explicit true weights (override ``preference``).
+    :param terminate_on_success: end the episode at success (``terminated``), as the real envs do by default.
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task: str = "feeding", preference: str = "setting0", preference_weights=None) -> None:
+    def __init__(self, task: str = "feeding", preference: str = "setting0", preference_weights=None,
+                 terminate_on_success: bool = True) -> None:
         self.task = task
+        self.terminate_on_success = terminate_on_success
         robot_size, human_size, n_human, self._robot_joints, self._human_joints = SIZES[task]
         self._weights = resolve_preference_weights(preference, preference_weights)
         self.preference_feature_names = PREFERENCE_FEATURES
@@ -100,7 +103,8 @@ class FakeAssistiveEnv(gym.Env):
             "impairment": "none",
             "gender": "male",
         }
-        return self._observe(), task_reward, False, False, info
+        terminated = self.terminate_on_success and info["success"]
+        return self._observe(), task_reward, terminated, False, info
 
     def _observe(self) -> dict[str, np.ndarray]:
         tool, mouth = self._positions()

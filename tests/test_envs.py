@@ -163,3 +163,18 @@ def test_rgb_array_render_is_headless():
     assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
     assert frame.std() > 1.0  # not a blank image
     env.close()
+
+
+def test_pettingzoo_view_ends_both_agents_at_success():
+    """The scripted feeder succeeds: both agents terminate at that step (not truncated) and leave ``agents``."""
+    from humanaware_envs.scripted import ScriptedFeeder
+
+    env = parallel_env("humanaware/FeedingSawyer-v0", impairment="none")
+    env.reset(seed=1)
+    feeder, steps = ScriptedFeeder(env.env.unwrapped), 0
+    while env.agents:
+        _, _, terminations, truncations, infos = env.step(feeder())
+        steps += 1
+    env.close()
+    assert infos["robot"]["success"] and steps < 200
+    assert all(terminations.values()) and not any(truncations.values())

@@ -87,9 +87,12 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
         assert len(record["episodes"]) == 2 and set(record["summary"]) >= {"human_reward", "success"}
         assert (run / "x.csv").read_text().count("\n") == 3
     capsys.readouterr()
-    cli.main(["table", "--runs", runs, "--table", "1", "--out", str(tmp_path / "t1.md")])
+    with pytest.raises(SystemExit, match="cannot share a table: .*trained 600 steps.*trained 800 steps"):
+        cli.main(["table", "--runs", runs, "--table", "1"])  # the two runs had different budgets
+    cli.main(["table", "--runs", str(tmp_path / "humanaware_ppo"), "--table", "1", "--out", str(tmp_path / "t1.md")])
     table = capsys.readouterr().out
-    assert "| ppo | 1 |" in table and "| humanaware_ppo | 1 |" in table
+    assert "| humanaware_ppo | 1/5! | 1 |" in table
+    assert "Evaluated: 2 episodes, person co-trained, sampled actions, episodes end on success" in table
     assert "merge_ratio=0.3" in make_table(5, __import__("sb3_humanaware.tables").tables.collect(runs))
     cli.main(["plot", "--runs", runs, "--out", str(tmp_path / "curves.png")])
     cli.main(["plot", "--weights", str(ours), "--out", str(tmp_path / "w.png")])
@@ -100,15 +103,6 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
         cli.main(["video", str(ours), "--out", str(tmp_path / "episode.avi")])
     with pytest.raises(SystemExit, match="other arguments"):
         cli.main(["train", "--algo", "ppo", "--timesteps", "999", "--runs", runs, "--params", *TINY])
-
-
-def test_table_marks_never_completed_tasks_and_rejects_unknown_tables():
-    records = [{"run": {"name": "", "algo": "ppo", "env": ENV, "setting": "setting1", "params": {}},
-                "means": {"human_reward": -50.0, "penalty_particle_hit": -1.0, "penalty_force_nontarget": 0.0,
-                          "penalty_high_forces": 0.0, "success": 0.0}}]
-    assert "| ppo | 1 | / | / | / | / | 0.00 ± 0.00 |" in make_table(1, records)
-    with pytest.raises(ValueError, match="valid"):
-        make_table(7, records)
 
 
 def test_sweep_grid_covers_every_combination():

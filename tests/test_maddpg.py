@@ -86,3 +86,29 @@ def test_maddpg_rejects_bad_settings_and_files(tmp_path):
     (tmp_path / "bad.zip").write_bytes(b"not a zip")
     with pytest.raises(Exception):
         MADDPG.load(tmp_path / "bad.zip")
+
+
+class Succeeding(Reach):
+    """Reach whose episodes end ``terminated`` (a success) after 5 steps, before the 20-step timeout."""
+
+    def step(self, actions):
+        obs, rewards, _, truncations, infos = super().step(actions)
+        terminated = self.t >= 5
+        return obs, rewards, {a: terminated for a in obs}, truncations, infos
+
+
+def test_maddpg_handles_episodes_that_end_on_success():
+    """A success ends the episode: its transition is stored as terminal (no bootstrap) and a new episode starts."""
+    model = MADDPG(Succeeding(), batch_size=16, learning_starts=20, train_freq=1, hidden=(16,), seed=0)
+    model.learn(50)
+    terminal = model.buffer.data["terminated"][:50, 0]
+    np.testing.assert_array_equal(np.flatnonzero(terminal), np.arange(4, 50, 5))
+
+
+def test_maddpg_evaluates_without_exploration_noise():
+    """Sampled and deterministic evaluation agree: the noise is for training only (as SB3's TD3)."""
+    model = MADDPG(Reach(), noise_std=0.5, seed=0)
+    observation = np.array([0.3, -0.2], np.float32)
+    sampled = [model.predict(observation, deterministic=False)[0] for _ in range(3)]
+    for action in sampled:
+        np.testing.assert_array_equal(action, model.predict(observation, deterministic=True)[0])

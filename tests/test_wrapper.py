@@ -336,3 +336,37 @@ def test_co_training_needs_co_trained_humans():
         model.learn(64, callback=HumanCoTraining())
     with pytest.raises(TypeError, match="StillHuman"):
         fake("still").set_human_parameters({})
+
+
+# ---------------------------------------------------------------------------------------- short episodes
+class SucceedsAtStepFive(FakeAssistiveEnv):
+    """The fake env whose task succeeds at every episode's 5th step (so the episode ends ``terminated``)."""
+
+    def reset(self, **kwargs):
+        self._t = 0
+        return super().reset(**kwargs)
+
+    def step(self, action):
+        self._t += 1
+        obs, reward, _, truncated, info = super().step(action)
+        info["success"] = self._t >= 5
+        return obs, reward, self.terminate_on_success and info["success"], truncated, info
+
+
+def _succeeding() -> gym.Env:
+    env = HumanInTheLoop(gym.wrappers.TimeLimit(SucceedsAtStepFive(), 200), human="co-trained", episode_steps=200)
+    return Monitor(env, info_keywords=EPISODE_METRIC_KEYS)
+
+
+def test_episodes_that_end_on_success_are_terminal_for_robot_and_person():
+    """A success ends the episode: metrics close at that step, neither learner bootstraps it, the next one starts."""
+    model, human, record = co_train(DummyVecEnv, steps=128, n_steps=300, factory=_succeeding)
+    end, after = record.infos[4][0], record.infos[5][0]
+    assert end["episode"]["l"] == 5 and end["episode_success"] == 1.0 and end["is_success"]
+    assert not end["TimeLimit.truncated"]  # SB3 bootstraps only truncations: this value target is the reward alone
+    transition = end["human_transition"]
+    assert transition.done and not transition.truncated and after["human_transition"].episode_start
+    buffer = human.human_model.rollout_buffer
+    assert buffer.rewards[4, 0] == pytest.approx(transition.reward)  # no bootstrap on a success
+    np.testing.assert_array_equal(model.rollout_buffer.episode_starts[[0, 5, 10], 0], 1.0)
+    assert model.rollout_buffer.episode_starts[4, 0] == 0.0

@@ -52,7 +52,9 @@ class AssistiveEnv(gym.Env):
 
     The scalar reward is the robot's task reward.  The person's reward, task reward
     plus its hidden preference weights times the preference features, is in
-    ``info["human_reward"]``.  The weights never enter any observation.
+    ``info["human_reward"]``.  The weights never enter any observation.  An episode ends
+    ``terminated`` at success (unless ``terminate_on_success=False``) and ``truncated`` at the
+    registered 200-step time limit.
 
     :param robot: one of ``sawyer, jaco, baxter, pr2, panda``.
     :param preference: a named preference setting, ``setting0`` … ``setting4``.
@@ -62,6 +64,9 @@ class AssistiveEnv(gym.Env):
     :param placement: ``pool`` (draw the robot base from precomputed reachability-scored poses)
         or ``search`` (run the scored base-pose search at every reset, as Assistive Gym does; slow).
     :param render_mode: ``None``, ``rgb_array`` (headless TinyRenderer) or ``human`` (PyBullet GUI).
+    :param terminate_on_success: end the episode (``terminated=True``) at the step the task succeeds, as the
+        paper trains and evaluates; ``False`` runs every episode to the time limit (``truncated``), as the
+        reference env class does.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -88,6 +93,7 @@ class AssistiveEnv(gym.Env):
         gender: str = "random",
         placement: str = "pool",
         render_mode: str | None = None,
+        terminate_on_success: bool = True,
     ) -> None:
         super().__init__()
         robot_spec(robot)  # validates the name before any PyBullet work
@@ -96,11 +102,14 @@ class AssistiveEnv(gym.Env):
         _check_choice("gender", gender, ("random",) + GENDERS)
         _check_choice("placement", placement, ("pool", "search"))
         _check_choice("render_mode", render_mode, (None,) + tuple(self.metadata["render_modes"]))
+        if not isinstance(terminate_on_success, bool):
+            raise ValueError(f"terminate_on_success must be True or False, got {terminate_on_success!r}")
         self.robot_name = robot
         self.impairment_mode = impairment
         self.gender_mode = gender
         self.placement_mode = placement
         self.render_mode = render_mode
+        self.terminate_on_success = terminate_on_success
 
         self.world = PhysicsWorld(
             gui=render_mode == "human",
@@ -363,7 +372,8 @@ class AssistiveEnv(gym.Env):
             "impairment": self._impairment,
             "gender": self.human.gender,
         }
-        return {"robot": robot_obs, "human": human_obs}, task_reward, False, False, info
+        terminated = self.terminate_on_success and bool(terms.success)
+        return {"robot": robot_obs, "human": human_obs}, task_reward, terminated, False, info
 
     def _human_command(self, action: np.ndarray) -> np.ndarray:
         """Human joint targets; with tremor a running target plus an alternating offset."""

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch as th
 from fake_env import ENDS_EARLY_ID, FAKE_ID, one_torch_thread  # noqa: F401
+from humanaware_envs.registration import ENV_IDS
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import ConstantSchedule
@@ -13,6 +14,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNorm
 
 from sb3_humanaware import BatchedHuman, HumanActorCriticPolicy, HumanAwarePPO, HumanInTheLoop, make_human_vec_env
 from sb3_humanaware.callbacks import placeholder_env
+from sb3_humanaware.configs import load_entry
 from sb3_humanaware.human import HUMAN_POLICY_KWARGS
 from sb3_humanaware.vec_env import push_human_parameters
 
@@ -194,3 +196,13 @@ def test_vec_normalize_goes_above_the_batched_person():
         _, _, dones, infos = venv.step(np.zeros((2, 7), dtype=np.float32))
     assert dones.all() and infos[0]["terminal_observation"].shape == venv.observation_space.shape
     venv.close()
+
+
+@pytest.mark.parametrize("algo", ["humanaware_ppo", "ppo", "ppo_coopt"])
+def test_shipped_configs_batch_the_person_over_two_envs_with_4000_step_rollouts(algo):
+    for env_id in ENV_IDS:
+        entry = load_entry(algo, env_id)
+        assert entry["n_envs"] == 2 and entry["n_envs"] * entry["n_steps"] == 4000
+        ((wrapper, kwargs),) = entry["env_wrapper"][0].items()
+        assert wrapper == "sb3_humanaware.wrappers.HumanInTheLoop" and kwargs["human"] == "batched"
+        assert entry["vec_env_wrapper"] == [{"sb3_humanaware.vec_env.BatchedHuman": {"human": "co-trained"}}]

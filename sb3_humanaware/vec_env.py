@@ -47,14 +47,14 @@ class BatchedHuman(VecEnvWrapper):
 
     :param venv: a VecEnv of ``HumanInTheLoop(..., human="batched")`` envs (each may be inside a Monitor).
     :param human: ``"co-trained"``, ``"frozen:<path>"``, ``"scripted"``, ``"still"`` or a
-        :class:`~sb3_humanaware.human.HumanPolicy` (scripted and still persons act per env, from the human
-        observation alone).
+        :class:`~sb3_humanaware.human.HumanPolicy` (a policy without a batched ``act_batch``, such as the scripted
+        and still persons, acts env by env; the scripted person needs only the human observation).
     """
 
     def __init__(self, venv: VecEnv, human: str | HumanPolicy = "co-trained") -> None:
         if not venv.has_attr("batched_person") or not all(venv.get_attr("batched_person")):
-            raise ValueError("BatchedHuman needs a VecEnv of HumanInTheLoop(..., human='batched') envs, "
-                             "with no VecEnv wrapper between them and it")
+            raise ValueError("BatchedHuman needs a VecEnv of HumanInTheLoop(..., human='batched') envs (wrap that VecEnv "
+                             "directly; VecNormalize and the like go above BatchedHuman)")
         observation_space, action_space = venv.observation_space, venv.action_space
         assert isinstance(observation_space, spaces.Dict) and isinstance(action_space, spaces.Dict)
         super().__init__(venv, observation_space=observation_space["robot"], action_space=action_space["robot"])

@@ -16,14 +16,15 @@ from sb3_humanaware.human import (
     StillHuman,
     make_human,
 )
-from sb3_humanaware.anticipation import MotionPredictor, make_predictor
-from sb3_humanaware.callbacks import AnticipationTraining, EpisodeMetrics, UtilityInference
+from sb3_humanaware.anticipation import AnticipationTraining, MotionPredictor, make_predictor
+from sb3_humanaware.callbacks import EpisodeMetrics
 from sb3_humanaware.features import AnticipationExtractor
 from sb3_humanaware.layout import TASK_JOINTS, ObservationLayout, TaskJoints, task_joints
 from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.ppo import HumanAwarePPO
-from sb3_humanaware.utility import PreferencePosterior, SamplerSettings
+from sb3_humanaware.oracle import PreferenceOracle
+from sb3_humanaware.utility import PreferencePosterior, SamplerSettings, UtilityInference
 from sb3_humanaware.wrappers import (
     EPISODE_METRIC_KEYS,
     REWARD_MODES,
@@ -57,6 +58,7 @@ __all__ = [
     "MADDPG",
     "MotionPredictor",
     "ObservationLayout",
+    "PreferenceOracle",
     "PreferencePosterior",
     "SamplerSettings",
     "ScriptedHuman",

@@ -25,13 +25,16 @@ the same episode. Labels never reach PPO: they are read from later observations 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 from torch import nn
 
+from sb3_humanaware.callbacks import rollout_index
 from sb3_humanaware.layout import ObservationLayout
 
 HORIZON = 10
@@ -184,7 +187,8 @@ def make_windows(
     episode_steps: int,
     horizon: int = HORIZON,
     stride: int = 2,
-) -> tuple[np.ndarray, np.ndarray]:
+    episodes: bool = False,
+) -> tuple[np.ndarray, ...]:
     """Cut predictor windows from a rollout's observations.
 
     :param observations: ``(n_steps, n_envs, obs_size)``, in time order per env (a rollout buffer's array).
@@ -192,8 +196,10 @@ def make_windows(
     :param episode_steps: T, to read the step entry.
     :param horizon: future frames per label.
     :param stride: take every ``stride``-th step as a window start.
+    :param episodes: also return each window's episode, an integer unique within this rollout.
     :return: windows ``(N, history_length, frame)`` and labels ``(N, horizon, n_human_joints)``: the person's
-        joints at t+1 … t+horizon. A window is kept only if those steps belong to the same episode.
+        joints at t+1 … t+horizon (and with ``episodes`` the ``(N,)`` episode ids). A window is kept only if
+        those steps belong to the same episode.
     """
     steps = episode_steps_of(observations, layout, episode_steps)
     frames = layout.history_frames(observations)  # (n_steps, n_envs, k, frame)
@@ -201,14 +207,21 @@ def make_windows(
     n = observations.shape[0] - horizon
     if n <= 0:
         empty = np.zeros((0, layout.history_length, layout.frame_size), np.float32)
-        return empty, np.zeros((0, horizon, layout.n_human_joints), np.float32)
+        result = (empty, np.zeros((0, horizon, layout.n_human_joints), np.float32))
+        return (*result, np.zeros(0, np.int64)) if episodes else result
     starts = np.arange(0, n, stride)
     ahead = starts[:, None] + np.arange(1, horizon + 1)  # (S, horizon)
     same_episode = np.all(steps[ahead] == steps[starts][:, None, :] + np.arange(1, horizon + 1)[:, None], axis=1)
     t, env = np.nonzero(same_episode)  # indices into starts, envs
     windows = frames[starts[t], env]
     labels = current_human[ahead[t], env[:, None]]
-    return windows.astype(np.float32), labels.astype(np.float32)
+    result = (windows.astype(np.float32), labels.astype(np.float32))
+    if not episodes:
+        return result
+    new_episode = np.ones_like(steps, dtype=bool)
+    new_episode[1:] = steps[1:] != steps[:-1] + 1  # an episode starts wherever the step entry does not go on by one
+    episode_of = np.cumsum(new_episode, axis=0) + np.arange(steps.shape[1]) * (len(steps) + 1)
+    return (*result, episode_of[starts[t], env])
 
 
 def constant_velocity(windows: th.Tensor, n_robot_joints: int, horizon: int = HORIZON) -> th.Tensor:
@@ -218,6 +231,11 @@ def constant_velocity(windows: th.Tensor, n_robot_joints: int, horizon: int = HO
     return human[:, -1:] + velocity[:, None] * th.arange(1, horizon + 1, dtype=windows.dtype)[None, :, None]
 
 
+def hold_last_frame(windows: th.Tensor, n_robot_joints: int, horizon: int = HORIZON) -> th.Tensor:
+    """The simplest baseline: the person stays where it is (the last frame, repeated)."""
+    return windows[:, -1:, n_robot_joints:].expand(-1, horizon, -1)
+
+
 @dataclass(frozen=True)
 class FitReport:
     """One training round: the last epoch's training loss and held-out mean squared errors (rad²)."""
@@ -225,6 +243,7 @@ class FitReport:
     train_loss: float
     val_mse: float
     val_mse_constant_velocity: float
+    val_mse_hold_last_frame: float
     val_mse_by_horizon: dict[int, float]
     n_train: int
     n_val: int
@@ -239,18 +258,32 @@ def fit_predictor(
     batch_size: int = 256,
     val_fraction: float = 0.1,
     generator: th.Generator | None = None,
+    episodes: np.ndarray | None = None,
 ) -> FitReport:
-    """Train on the windows (the latest ``val_fraction`` held out, untouched) and score the held-out part.
+    """Train on the windows, ``val_fraction`` of them held out (untouched), and score the held-out part.
 
-    The loss is the mean squared error of the per-step displacements in normalised units, on the
-    person's joints only. The held-out score is in radians², with the constant-velocity baseline beside it.
+    With ``episodes`` (one id per window) whole episodes are held out, drawn at random until they hold
+    ``val_fraction`` of the windows, so no held-out window shares frames with a training window; without, the
+    latest ``val_fraction`` of the windows. The loss is the mean squared error of the per-step displacements in
+    normalised units, on the person's joints only. The held-out score is in radians², with the constant-velocity
+    and hold-last-frame baselines beside it.
     """
     x, y = th.as_tensor(windows), th.as_tensor(labels)
     n_val = max(int(len(x) * val_fraction), 1)
-    n_train = len(x) - n_val
+    if episodes is not None and len(np.unique(episodes)) > 1:
+        ids = np.unique(episodes)
+        order = ids[th.randperm(len(ids), generator=generator).numpy()]
+        counts = np.array([np.count_nonzero(episodes == i) for i in order])
+        held = order[: max(int(np.searchsorted(np.cumsum(counts), n_val)) + 1, 1)]
+        if len(held) == len(ids):
+            held = held[:-1]
+        is_val = th.as_tensor(np.isin(episodes, held))
+    else:
+        is_val = th.arange(len(x)) >= len(x) - n_val
+    n_train, n_val = int((~is_val).sum()), int(is_val.sum())
     if n_train < 1:
         raise ValueError(f"need at least 2 windows to fit the predictor, got {len(x)}")
-    x_train, y_train, x_val, y_val = x[:n_train], y[:n_train], x[n_train:], y[n_train:]
+    x_train, y_train, x_val, y_val = x[~is_val], y[~is_val], x[is_val], y[is_val]
     predictor.fit_normalisation(x_train, y_train)
     predictor.train()
     loss = th.tensor(0.0)
@@ -271,5 +304,67 @@ def fit_predictor(
     with th.no_grad():
         squared = ((predictor(x_val) - y_val) ** 2).mean(dim=(0, 2))
         baseline = ((constant_velocity(x_val, predictor.n_robot_joints, predictor.horizon) - y_val) ** 2).mean()
+        hold = ((hold_last_frame(x_val, predictor.n_robot_joints, predictor.horizon) - y_val) ** 2).mean()
     by_horizon = {h: float(squared[h - 1]) for h in (5, 8, 10) if h <= predictor.horizon}
-    return FitReport(float(loss.detach()), float(squared.mean()), float(baseline), by_horizon, n_train, n_val)
+    return FitReport(float(loss.detach()), float(squared.mean()), float(baseline), float(hold), by_horizon, n_train, n_val)
+
+
+class AnticipationTraining(BaseCallback):
+    """Retrain HumanAwarePPO's motion predictor on windows cut from the recent rollouts.
+
+    At each rollout's end it cuts windows (:func:`~sb3_humanaware.anticipation.make_windows`, stride 2)
+    from the rollout buffer's observations and keeps those of the last ``model.anticipation_interval``
+    rollouts (at most ``model.anticipation_windows``, the latest). The predictor trains after the first
+    rollout and then every ``anticipation_interval`` rollouts, at the start of the next rollout — i.e.
+    after PPO's ``train()``, so the observations PPO trains on are featurised by the same predictor that
+    acted on them. Logs ``anticipation/train_loss``, ``anticipation/val_mse`` (held-out, rad²),
+    ``anticipation/val_mse_constant_velocity`` and ``anticipation/val_mse_hold_last_frame`` (the baselines on the
+    same windows) and ``anticipation/val_mse_h<5|8|10>``. The held-out windows are whole episodes.
+    """
+
+    def __init__(self, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.windows: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque()
+        self.pending = False
+
+    def _init_callback(self) -> None:
+        self.windows = deque(maxlen=self.model.anticipation_interval)
+        self.generator = th.Generator().manual_seed(int(self.model.seed or 0))
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        extractor = self.model.policy.features_extractor
+        observations = self.model.rollout_buffer.observations
+        windows, labels, episodes = make_windows(observations, extractor.layout, extractor.episode_steps, stride=2,
+                                                 episodes=True)
+        offset = rollout_index(self.model) * (observations.shape[0] + 1) * observations.shape[1]  # unique per rollout
+        self.windows.append((windows, labels, episodes + offset))
+        self.pending = (rollout_index(self.model) - 1) % self.model.anticipation_interval == 0
+
+    def _on_rollout_start(self) -> None:
+        if self.pending:
+            self._fit()
+
+    def _on_training_end(self) -> None:
+        if self.pending:
+            self._fit()
+
+    def _fit(self) -> None:
+        self.pending = False
+        windows, labels, episodes = (np.concatenate(parts)[-self.model.anticipation_windows:] for parts in zip(*self.windows))
+        if len(windows) < 2:
+            return
+        report = fit_predictor(
+            self.model.anticipation_model, self.model.anticipation_optimizer, windows, labels,
+            epochs=self.model.anticipation_epochs, batch_size=self.model.anticipation_batch_size, generator=self.generator,
+            episodes=episodes,
+        )
+        self.logger.record("anticipation/train_loss", report.train_loss)
+        self.logger.record("anticipation/val_mse", report.val_mse)
+        self.logger.record("anticipation/val_mse_constant_velocity", report.val_mse_constant_velocity)
+        self.logger.record("anticipation/val_mse_hold_last_frame", report.val_mse_hold_last_frame)
+        for horizon, mse in report.val_mse_by_horizon.items():
+            self.logger.record(f"anticipation/val_mse_h{horizon}", mse)
+        self.logger.record("anticipation/windows", report.n_train + report.n_val)

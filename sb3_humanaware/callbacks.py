@@ -1,4 +1,7 @@
-"""Callbacks that train the person alongside the robot.
+"""Callbacks shared by the method's parts: the person's co-training and the episode metrics.
+
+The anticipation module's callback lives in :mod:`sb3_humanaware.anticipation`, the utility module's in
+:mod:`sb3_humanaware.utility` (their old import paths here keep working).
 
 :class:`HumanCoTraining` co-trains a ``human="co-trained"`` person with SB3's PPO while any robot
 algorithm (PPO, TD3, ...) collects its own rollouts. Who calls what, per env step::
@@ -14,24 +17,20 @@ algorithm (PPO, TD3, ...) collects its own rollouts. Who calls what, per env ste
 """
 from __future__ import annotations
 
-import dataclasses
+import importlib
 from collections import deque
 from pathlib import Path
-from typing import Any, NamedTuple, Sequence
+from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_humanaware.anticipation import fit_predictor, make_windows
 from sb3_humanaware.human import HumanTransition
-from sb3_humanaware.utility import InferenceReport
-from sb3_humanaware.wrappers import HumanInTheLoop
 
 #: Transitions per human update, over all envs (the method's 4000-step epochs).
 HUMAN_ROLLOUT_STEPS = 4000
@@ -234,7 +233,7 @@ class HumanCoTraining(BaseCallback):
             env.env_method("set_human_parameters", parameters)
 
 
-def _rollout_index(model: Any) -> int:
+def rollout_index(model: Any) -> int:
     """How many rollouts the model has collected (1 after the first), from its saved step counter."""
     return model.num_timesteps // (model.n_steps * model.n_envs)
 
@@ -255,238 +254,18 @@ class EpisodeMetrics(BaseCallback):
         return True
 
 
-class AnticipationTraining(BaseCallback):
-    """Retrain HumanAwarePPO's motion predictor on windows cut from the recent rollouts.
-
-    At each rollout's end it cuts windows (:func:`~sb3_humanaware.anticipation.make_windows`, stride 2)
-    from the rollout buffer's observations and keeps those of the last ``model.anticipation_interval``
-    rollouts (at most ``model.anticipation_windows``, the latest). The predictor trains after the first
-    rollout and then every ``anticipation_interval`` rollouts, at the start of the next rollout — i.e.
-    after PPO's ``train()``, so the observations PPO trains on are featurised by the same predictor that
-    acted on them. Logs ``anticipation/train_loss``, ``anticipation/val_mse`` (held-out, rad²),
-    ``anticipation/val_mse_constant_velocity`` (the baseline on the same windows) and
-    ``anticipation/val_mse_h<5|8|10>``.
-    """
-
-    def __init__(self, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        self.windows: deque[tuple[np.ndarray, np.ndarray]] = deque()
-        self.pending = False
-
-    def _init_callback(self) -> None:
-        self.windows = deque(maxlen=self.model.anticipation_interval)
-        self.generator = th.Generator().manual_seed(int(self.model.seed or 0))
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_rollout_end(self) -> None:
-        extractor = self.model.policy.features_extractor
-        observations = self.model.rollout_buffer.observations
-        self.windows.append(make_windows(observations, extractor.layout, extractor.episode_steps, stride=2))
-        self.pending = (_rollout_index(self.model) - 1) % self.model.anticipation_interval == 0
-
-    def _on_rollout_start(self) -> None:
-        if self.pending:
-            self._fit()
-
-    def _on_training_end(self) -> None:
-        if self.pending:
-            self._fit()
-
-    def _fit(self) -> None:
-        self.pending = False
-        windows = np.concatenate([w for w, _ in self.windows])[-self.model.anticipation_windows:]
-        labels = np.concatenate([y for _, y in self.windows])[-self.model.anticipation_windows:]
-        if len(windows) < 2:
-            return
-        report = fit_predictor(
-            self.model.anticipation_model, self.model.anticipation_optimizer, windows, labels,
-            epochs=self.model.anticipation_epochs, batch_size=self.model.anticipation_batch_size, generator=self.generator,
-        )
-        self.logger.record("anticipation/train_loss", report.train_loss)
-        self.logger.record("anticipation/val_mse", report.val_mse)
-        self.logger.record("anticipation/val_mse_constant_velocity", report.val_mse_constant_velocity)
-        for horizon, mse in report.val_mse_by_horizon.items():
-            self.logger.record(f"anticipation/val_mse_h{horizon}", mse)
-        self.logger.record("anticipation/windows", report.n_train + report.n_val)
+#: Names that moved to their concept's module; ``from sb3_humanaware.callbacks import ...`` keeps working.
+_MOVED = {
+    "AnticipationTraining": "sb3_humanaware.anticipation",
+    "UtilityInference": "sb3_humanaware.utility",
+    "ALTERNATIVES": "sb3_humanaware.utility",
+    "ReplayableEpisode": "sb3_humanaware.utility",
+    "episode_record": "sb3_humanaware.utility",
+    "replay_record": "sb3_humanaware.utility",
+}
 
 
-#: The likelihood's alternative episodes (see :class:`UtilityInference`).
-ALTERNATIVES = ("replay", "counterfactual", "archive")
-
-
-def _step_record(info: dict[str, Any]) -> np.ndarray:
-    """One step's share of an episode record [task return, Φ]: the task reward and the raw preference features."""
-    return np.concatenate([[info["task_reward"]], info["preference_features"]])
-
-
-class ReplayableEpisode(NamedTuple):
-    """A finished training episode: its start (``episode_seed``), the robot's actions and its record [R, Φ]."""
-
-    seed: int
-    robot_actions: np.ndarray
-    record: np.ndarray
-
-
-def episode_record(env: gym.Env, model: BaseAlgorithm, seed: int, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """One episode of ``model`` in a ``HumanInTheLoop`` env started with ``reset(seed=seed)``.
-
-    :return: its record [R, Φ] and the robot's actions (as the env received them), for :func:`replay_record`.
-    """
-    observation, _ = env.reset(seed=seed)
-    total, done, actions = 0.0, False, []
-    while not done:
-        action, _ = model.predict(observation, deterministic=deterministic)
-        actions.append(action)
-        observation, _, terminated, truncated, info = env.step(action)
-        total = total + _step_record(info)
-        done = terminated or truncated
-    return np.asarray(total), np.stack(actions)
-
-
-def replay_record(env: gym.Env, seed: int, robot_actions: np.ndarray) -> np.ndarray:
-    """The record [R, Φ] of an episode replayed open loop: ``reset(seed=seed)``, then the given robot actions
-    (with whatever person ``env`` holds)."""
-    env.reset(seed=seed)
-    total = 0.0
-    for action in robot_actions:
-        _, _, terminated, truncated, info = env.step(action)
-        total = total + _step_record(info)
-        if terminated or truncated:
-            break
-    return np.asarray(total)
-
-
-class UtilityInference(BaseCallback):
-    """Infer the person's preference weights from the training episodes and set the robot's estimated reward.
-
-    Per step it sums each env's ``info["task_reward"]`` and raw ``info["preference_features"]`` into the
-    episode's record [R, Φ]; at each rollout's end, every ``model.utility_interval`` rollouts, it updates
-    ``model.utility`` (a :class:`~sb3_humanaware.utility.PreferencePosterior`) with demonstrations against
-    alternatives chosen by ``model.alternatives``:
-
-    - ``"replay"`` (paired counterfactuals): the demonstrations are the latest ``model.counterfactual_episodes``
-      training episodes; each is replayed in a copy of the training env made from its spec, from the same
-      start (its ``episode_seed``) and with the same robot actions, but with a person who holds still. That
-      replay is the demonstration's own alternative, so the robot's noise and the episode's start cancel in the
-      contrast and what is left is what the person's motion changed.
-    - ``"counterfactual"``: all episodes finished since the last update against ``model.counterfactual_episodes``
-      new episodes, run now by the current robot policy (sampled actions) with a person who holds still
-      (unpaired: other starts, other robot noise);
-    - ``"archive"``: all episodes finished since the last update against the posterior's archive of earlier
-      training episodes.
-
-    After every rollout it sends the training envs ``set_preference_estimate(w, gate)``:
-    ``w = model.preference_scale · ŵ`` (ŵ in task-reward units) and the success gate = the success rate of the last
-    ``model.success_gate_episodes`` training episodes (an expected value, no coin flip; 0 turns the term off).
-
-    Logs ``utility/w_<feature>`` (ŵ as unit raw-feature weights), ``utility/gate``, ``utility/acceptance``,
-    ``utility/spread``, ``utility/seconds`` and, for evaluation only, ``utility/cos_true`` = cos(ŵ, w_true) with
-    the true weights read from the envs (they never enter the posterior) and ``utility/cos_true_prior_mean``, the
-    same for the prior's mean under the same feature scales: the estimate has learnt something only where it
-    beats that.
-    """
-
-    def __init__(self, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        self.running: np.ndarray | None = None
-        self.counterfactual_env: gym.Env | None = None
-        self.replayable: deque[ReplayableEpisode] = deque()
-
-    def _init_callback(self) -> None:
-        n_envs = self.training_env.num_envs
-        self.running = np.zeros((n_envs, self.model.utility.n_features + 1))
-        self.true_weights = np.asarray(self.training_env.env_method("true_preference_weights", indices=[0])[0])
-        if self.model.alternatives != "archive" and self.counterfactual_env is None:
-            self.counterfactual_env = self._make_counterfactual_env()
-        self.rng = np.random.default_rng(self.model.seed)
-        self.replayable = deque(maxlen=self.model.counterfactual_episodes)
-        self.actions: list[list[np.ndarray]] = [[] for _ in range(n_envs)]
-        # an episode is replayable only if it started inside this learn() call (all its actions were seen)
-        self.whole = np.full(n_envs, self.model.num_timesteps == 0)
-
-    def _make_counterfactual_env(self) -> gym.Env:
-        spec = self.training_env.get_attr("spec", indices=[0])[0]
-        if spec is None:
-            raise ValueError("replayed and counterfactual alternatives need a registered training env (env.spec); "
-                             "use alternatives='archive' for unregistered envs")
-        layout = self.training_env.get_attr("layout", indices=[0])[0]
-        spec = dataclasses.replace(spec, additional_wrappers=())  # the two-agent env as registered (no wrappers)
-        return HumanInTheLoop(gym.make(spec), human="still", reward_mode="misaligned", history_length=layout.history_length)
-
-    def _counterfactual_features(self) -> np.ndarray:
-        """Records [R, Φ] of episodes by the current robot policy with a person who holds still."""
-        assert self.counterfactual_env is not None
-        seeds = self.rng.integers(2**31, size=self.model.counterfactual_episodes)
-        return np.stack([episode_record(self.counterfactual_env, self.model, int(seed))[0] for seed in seeds])
-
-    def _replay(self, episode: ReplayableEpisode) -> np.ndarray:
-        assert self.counterfactual_env is not None
-        return replay_record(self.counterfactual_env, episode.seed, episode.robot_actions)
-
-    def _on_training_end(self) -> None:
-        if self.counterfactual_env is not None:
-            self.counterfactual_env.close()
-            self.counterfactual_env = None
-
-    def _on_step(self) -> bool:
-        assert self.running is not None
-        model = self.model
-        replay = model.alternatives == "replay"
-        for i, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"])):
-            self.running[i] += _step_record(info)
-            if replay:
-                self.actions[i].append(np.array(self.locals["clipped_actions"][i], dtype=np.float32))
-            if done:
-                if not replay:  # replay mode keeps its demonstrations in the replay queue instead
-                    model.utility_episodes.append(self.running[i].tolist())
-                elif self.whole[i]:
-                    self.replayable.append(ReplayableEpisode(int(info["episode_seed"]), np.stack(self.actions[i]),
-                                                             self.running[i].copy()))
-                self.running[i] = 0.0
-                self.actions[i] = []
-                self.whole[i] = True
-                model.recent_successes.append(float(info["success"]))
-                del model.recent_successes[: -model.success_gate_episodes]
-        return True
-
-    def _infer(self) -> InferenceReport | None:
-        """One posterior update from the episodes gathered since the last one (None: too few, or no alternatives yet)."""
-        episodes, utility = self.model.utility_episodes, self.model.utility
-        if self.model.alternatives == "replay":
-            if not self.replayable:
-                return None
-            demonstrations = np.stack([episode.record for episode in self.replayable])
-            replays = np.stack([self._replay(episode) for episode in self.replayable])
-            self.replayable.clear()
-            return utility.update(demonstrations, replays[:, None])
-        if len(episodes) < 2:
-            return None
-        alternatives = self._counterfactual_features() if self.model.alternatives == "counterfactual" else None
-        report = utility.update(np.asarray(episodes), alternatives)
-        episodes.clear()
-        return report
-
-    def _on_rollout_end(self) -> None:
-        utility = self.model.utility
-        if _rollout_index(self.model) % self.model.utility_interval == 0:
-            report = self._infer()
-            if report is not None:
-                self.logger.record("utility/acceptance", report.acceptance)
-                self.logger.record("utility/spread", report.spread)
-                self.logger.record("utility/seconds", report.seconds)
-                self.logger.record("utility/task_component", float(report.direction[0]))
-        gate = float(np.mean(self.model.recent_successes)) if self.model.recent_successes else 0.0
-        self.training_env.env_method("set_preference_estimate", utility.reward_weights(self.model.preference_scale), gate)
-        self.model.success_gate = gate
-        self.logger.record("utility/gate", gate)
-        if utility.has_estimate:
-            estimate = utility.raw_direction()
-            for name, value in zip(self.model.preference_feature_names, estimate):
-                self.logger.record(f"utility/w_{name}", float(value))
-            norm = np.linalg.norm(self.true_weights)
-            if norm > 0:  # evaluation only; beside it the prior's mean, i.e. what the estimate is without evidence
-                self.logger.record("utility/cos_true", float(estimate @ self.true_weights / norm))
-                prior = utility.raw_direction(utility.prior_direction())
-                self.logger.record("utility/cos_true_prior_mean", float(prior @ self.true_weights / norm))
+def __getattr__(name: str) -> Any:
+    if name in _MOVED:
+        return getattr(importlib.import_module(_MOVED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -9,8 +9,9 @@ Per rollout (4000 steps by default), on top of SB3's PPO loop::
       HumanCoTraining       the person's PPO learner (owned and saved by the model)
       AnticipationTraining  rollout end: cut windows; after PPO's train(), every anticipation_interval rollouts:
                             refit the predictor (labels = later observations, never PPO's input)
-      UtilityInference      every utility_interval rollouts: posterior update from the episodes' Φ;
-                            every rollout: set_preference_estimate(scale·ŵ/s, gate = recent success rate)
+      UtilityInference      every utility_interval rollouts: one round of evidence (paired replays and/or
+                            answered queries) into the one posterior, resampled over all stored evidence;
+                            training start and every rollout: set_preference_estimate(shaping weights, gate)
 
 Everything ``predict()`` needs is in the policy (the extractor holds the predictor) and the env wrapper
 (the history), so ``EvalCallback``, ``evaluate_policy`` and rl-zoo's ``enjoy`` work unchanged.
@@ -31,19 +32,17 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_humanaware.anticipation import PREDICTORS, check_foresight, make_predictor
-from sb3_humanaware.callbacks import (
-    ALTERNATIVES,
-    HUMAN_PPO_KWARGS,
-    HUMAN_ROLLOUT_STEPS,
-    AnticipationTraining,
-    EpisodeMetrics,
-    HumanCoTraining,
-    UtilityInference,
-    placeholder_env,
-)
+from sb3_humanaware.anticipation import PREDICTORS, AnticipationTraining, check_foresight, make_predictor
+from sb3_humanaware.callbacks import HUMAN_PPO_KWARGS, HUMAN_ROLLOUT_STEPS, EpisodeMetrics, HumanCoTraining, placeholder_env
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
-from sb3_humanaware.utility import PreferencePosterior
+from sb3_humanaware.utility import (
+    ALTERNATIVES,
+    MERGES,
+    PreferencePosterior,
+    UtilityInference,
+    check_feedback,
+    check_rationality,
+)
 from sb3_humanaware.wrappers import EPISODE_METRIC_KEYS, HumanInTheLoop
 
 SelfHumanAwarePPO = TypeVar("SelfHumanAwarePPO", bound="HumanAwarePPO")
@@ -61,7 +60,7 @@ class HumanAwarePPO(PPO):
 
     Based on SB3's PPO; the method of Qin et al., "Learning Human-Aware Robot Policies for Adaptive
     Assistance" (RA-L 2025, arXiv 2412.11913), with the fixes of method.md §7 (no true weights on the robot
-    side, the contrastive demonstration likelihood, consistent predictor windows, mixture merging).
+    side, the contrastive demonstration likelihood, consistent predictor windows, one posterior over all evidence).
 
     :param policy: ``"MlpPolicy"`` (:class:`HumanAwareActorCriticPolicy`) or a policy class.
     :param env: an env id (e.g. ``"humanaware/FeedingSawyer-v0"``; made with ``env_kwargs``, ``n_envs`` copies,
@@ -86,11 +85,25 @@ class HumanAwarePPO(PPO):
         the same robot actions and a person who holds still: paired counterfactuals), ``"counterfactual"`` (new
         episodes of the current robot with a still person, unpaired) or ``"archive"`` (earlier training episodes).
     :param counterfactual_episodes: replayed (or counterfactual) episodes per inference.
-    :param merge_ratio: γ, the weight of the previous belief when merging (0, 0.1, 0.3, 0.5, …).
+    :param feedback: the evidence: ``"replay"`` (passive demonstrations against ``alternatives``, the paper's
+        interaction-only inference), ``"queries"`` (explicit feedback: the person answers pairwise preference
+        queries) or ``"both"``, in one posterior.
+    :param queries_per_update: queries asked per posterior update (with ``"queries"``/``"both"``).
+    :param query_budget: queries asked in the whole run, at most.
+    :param query_candidates: the latest this many training episodes are the queries' candidates.
+    :param query_selection: ``"information"`` (the pair with the most mutual information) or ``"random"``.
+    :param query_rationality: the simulated person's β per task-reward unit when answering (its side, not inferred
+        from this value: the posterior infers its own).
+    :param merge: ``"power"`` (one posterior over all stored evidence, rounds weighted γ^age) or ``"mixture"``
+        (0.3.0: per-round posteriors mixed, p_k = γ p_{k−1} + (1−γ) q_k).
+    :param merge_ratio: γ, the weight on the previous belief; 1 with ``"power"`` = no forgetting.
+    :param evidence_size: at most this many choices are stored (and saved), the oldest dropped first.
     :param preference_prior: ``"nonnegative"`` (the person's weights are ≥ 0: the features are costs) or
         ``"half"`` (weights of either sign); see :mod:`sb3_humanaware.utility`.
-    :param rationality: β of the Boltzmann-rational person in the likelihood.
-    :param preference_scale: c in the estimated reward gate · c · ŵ·φ_t (ŵ is estimated in task-reward units).
+    :param rationality: ``"inferred"`` (β sampled with the weights) or a fixed β of the person in the likelihood.
+    :param preference_scale: c in the estimated reward gate · c · confidence · ŵ·φ_t (ŵ in task-reward units).
+    :param preference_max_spread: the term's per-episode spread is at most this times the task return's (None: no
+        bound).
     :param success_gate_episodes: the gate is the success rate of this many latest training episodes.
     :param archive_size: earlier episodes kept as the likelihood's alternatives in archive mode.
     :param n_envs: envs to make when ``env`` is an id.
@@ -132,10 +145,19 @@ class HumanAwarePPO(PPO):
         utility_interval: int = 5,
         alternatives: str = "replay",
         counterfactual_episodes: int = 10,
-        merge_ratio: float = 0.3,
+        feedback: str = "replay",
+        queries_per_update: int = 10,
+        query_budget: int = 200,
+        query_candidates: int = 30,
+        query_selection: str = "information",
+        query_rationality: float = 1.0,
+        merge: str = "power",
+        merge_ratio: float = 1.0,
+        evidence_size: int = 2000,
         preference_prior: str = "nonnegative",
-        rationality: float = 1.0,
+        rationality: float | str = "inferred",
         preference_scale: float = 1.0,
+        preference_max_spread: float | None = 1.0,
         success_gate_episodes: int = 20,
         archive_size: int = 300,
         n_envs: int = 1,
@@ -162,6 +184,14 @@ class HumanAwarePPO(PPO):
             raise ValueError(f"counterfactual_episodes must be an integer >= 1, got {counterfactual_episodes!r}")
         if preference_scale < 0:
             raise ValueError(f"preference_scale must be >= 0, got {preference_scale}")
+        if preference_max_spread is not None and not preference_max_spread > 0:
+            raise ValueError(f"preference_max_spread must be > 0 or None (no bound), got {preference_max_spread}")
+        if merge not in MERGES:
+            raise ValueError(f"unknown merge {merge!r}; valid: {list(MERGES)}")
+        if not isinstance(query_candidates, int) or query_candidates < 2:
+            raise ValueError(f"query_candidates must be an integer >= 2 (episodes to pair), got {query_candidates!r}")
+        check_rationality(rationality)
+        check_feedback(feedback, queries_per_update, query_budget, query_rationality, query_selection)
         self.anticipation, self.utility_enabled = anticipation, utility
         reward_mode = "estimated" if utility else "misaligned"
         env = _human_in_the_loop_env(env, n_envs, env_kwargs or {}, human, reward_mode, seed)
@@ -176,9 +206,14 @@ class HumanAwarePPO(PPO):
         self.anticipation_interval, self.anticipation_epochs = anticipation_interval, anticipation_epochs
         self.anticipation_learning_rate, self.anticipation_batch_size = anticipation_learning_rate, anticipation_batch_size
         self.anticipation_windows = anticipation_windows
-        self.utility_interval, self.merge_ratio, self.rationality = utility_interval, merge_ratio, rationality
-        self.preference_prior = preference_prior
+        self.utility_interval, self.merge, self.merge_ratio = utility_interval, merge, merge_ratio
+        self.rationality, self.evidence_size, self.preference_prior = rationality, evidence_size, preference_prior
         self.preference_scale, self.success_gate_episodes = preference_scale, success_gate_episodes
+        self.preference_max_spread = preference_max_spread
+        self.feedback, self.queries_per_update, self.query_budget = feedback, queries_per_update, query_budget
+        self.query_candidates, self.query_selection = query_candidates, query_selection
+        self.query_rationality = query_rationality
+        self.queries_asked = 0
         self.archive_size = archive_size
         self.alternatives, self.counterfactual_episodes = alternatives, counterfactual_episodes
         self.utility_episodes: list[list[float]] = []
@@ -230,8 +265,9 @@ class HumanAwarePPO(PPO):
             self.anticipation_optimizer = th.optim.Adam(self.anticipation_model.parameters(), lr=self.anticipation_learning_rate)
             self.policy.attach_predictor(self.anticipation_model)
         self.utility = PreferencePosterior(
-            len(self.preference_feature_names), rationality=self.rationality, merge_ratio=self.merge_ratio,
-            archive_size=self.archive_size, prior=self.preference_prior, seed=self.seed,
+            len(self.preference_feature_names), rationality=self.rationality, merge=self.merge,
+            merge_ratio=self.merge_ratio, archive_size=self.archive_size, evidence_size=self.evidence_size,
+            prior=self.preference_prior, seed=self.seed,
         )
         self.human_learner: PPO | None = None
         if self.human_spec is not None:

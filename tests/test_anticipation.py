@@ -1,6 +1,8 @@
 """The anticipation module: foresight, windows, unwrapping, the predictor and the features extractor."""
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import torch as th
@@ -12,6 +14,7 @@ from sb3_humanaware.anticipation import (
     check_foresight,
     constant_velocity,
     fit_predictor,
+    hold_last_frame,
     foresight_rows,
     make_windows,
     unwrap_angles,
@@ -80,6 +83,19 @@ def test_windows_hold_the_later_human_joints_of_the_same_episode_only():
     assert len(make_windows(observations, LAYOUT, T, stride=2)[0]) < len(windows)
 
 
+def test_windows_know_their_episode_and_the_held_out_windows_are_whole_episodes():
+    observations = _rollout(n_steps=120, n_envs=2, episode_length=40)
+    windows, labels, episodes = make_windows(observations, LAYOUT, T, stride=1, episodes=True)
+    counts = np.bincount(np.unique(episodes, return_inverse=True)[1])
+    assert sorted(counts.tolist()) == [27, 30, 30, 30, 30, 30]  # env 1 starts 3 steps into an episode
+    predictor = MotionPredictor(7, 4, 10)
+    report = fit_predictor(predictor, th.optim.Adam(predictor.parameters(), 1e-3), windows, labels, epochs=1,
+                           generator=th.Generator().manual_seed(0), episodes=episodes, val_fraction=0.2)
+    whole = {sum(subset) for k in range(1, 6) for subset in itertools.combinations(counts.tolist(), k)}
+    assert report.n_val in whole and report.n_val >= 0.2 * len(windows)
+    assert report.n_train + report.n_val == len(windows)
+
+
 def test_the_predictor_learns_smooth_motion_better_than_constant_velocity():
     rng = np.random.default_rng(0)
     time = np.arange(30) * 0.1
@@ -90,6 +106,7 @@ def test_the_predictor_learns_smooth_motion_better_than_constant_velocity():
     report = fit_predictor(predictor, th.optim.Adam(predictor.parameters(), 1e-3), windows, labels, epochs=40,
                            generator=th.Generator().manual_seed(0))
     assert report.val_mse < 0.5 * report.val_mse_constant_velocity
+    assert report.val_mse < 0.5 * report.val_mse_hold_last_frame
     assert set(report.val_mse_by_horizon) == {5, 8, 10}
 
 
@@ -99,6 +116,11 @@ def test_transformer_predictor_with_the_papers_sizes_runs():
     assert out.shape == (3, 10, 4)
     with pytest.raises(ValueError, match="mlp"):
         MotionPredictor(7, 4, 10, architecture="gru")
+
+
+def test_hold_last_frame_baseline_repeats_the_last_frame():
+    windows = th.arange(10, dtype=th.float32)[None, :, None].repeat(1, 1, 11)
+    np.testing.assert_allclose(hold_last_frame(windows, 7)[0].numpy(), np.full((10, 4), 9.0))
 
 
 def test_constant_velocity_baseline_extrapolates_the_last_step():

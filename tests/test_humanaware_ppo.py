@@ -14,8 +14,10 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from sb3_humanaware import HumanAwarePPO, HumanCoTraining, HumanInTheLoop
-from sb3_humanaware.callbacks import episode_record, replay_record
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_humanaware import HumanAwarePPO, HumanCoTraining, HumanInTheLoop, UtilityInference
+from sb3_humanaware.utility import episode_record, replay_record, synthetic_demonstrations
 
 SMALL = {"n_steps": 200, "batch_size": 100, "n_epochs": 2, "anticipation_interval": 2, "utility_interval": 2,
          "anticipation_epochs": 2}
@@ -51,7 +53,13 @@ def test_wrong_envs_and_settings_get_clear_messages():
     with pytest.raises(ValueError, match="history"):
         HumanAwarePPO("MlpPolicy", HumanInTheLoop(gym.make(FAKE_ID), "still", "estimated", history_length=0))
     for kwargs, message in (({"foresight": "far"}, "foresight"), ({"predictor": "lstm"}, "predictor"),
-                            ({"anticipation_interval": 0}, "anticipation_interval"), ({"merge_ratio": 2.0}, "merge_ratio")):
+                            ({"anticipation_interval": 0}, "anticipation_interval"), ({"merge_ratio": 2.0}, "merge_ratio"),
+                            ({"feedback": "demos"}, "'replay', 'queries', 'both'"),
+                            ({"feedback": "queries", "query_budget": 0}, "query_budget"),
+                            ({"feedback": "both", "queries_per_update": -2}, "queries_per_update"),
+                            ({"query_rationality": -1.0}, "query_rationality"), ({"rationality": "high"}, "rationality"),
+                            ({"merge": "rowwise"}, "merge"), ({"query_selection": "volume"}, "query_selection"),
+                            ({"preference_max_spread": 0.0}, "preference_max_spread")):
         with pytest.raises(ValueError, match=message):
             HumanAwarePPO("MlpPolicy", FAKE_ID, **kwargs)
     model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL)
@@ -65,8 +73,9 @@ def test_a_run_logs_the_methods_scalars_and_the_predictor_beats_constant_velocit
     model.learn(2400)
     rows = _progress(model, tmp_path)
     keys = set(rows[-1])
-    for key in ("anticipation/val_mse", "anticipation/val_mse_constant_velocity", "utility/cos_true",
-                "utility/cos_true_prior_mean", "utility/gate",
+    for key in ("anticipation/val_mse", "anticipation/val_mse_constant_velocity",
+                "anticipation/val_mse_hold_last_frame", "utility/cos_true", "utility/confidence", "utility/term_spread",
+                "utility/rationality_demonstration", "utility/evidence", "utility/cos_true_prior_mean", "utility/gate",
                 "utility/w_velocity", "metrics/human_reward", "metrics/success", "metrics/penalty_high_forces",
                 "human/ep_rew_mean", "rollout/ep_rew_mean"):
         assert key in keys, key
@@ -75,6 +84,57 @@ def test_a_run_logs_the_methods_scalars_and_the_predictor_beats_constant_velocit
     last = fits[-1]
     assert float(last["anticipation/val_mse"]) < float(last["anticipation/val_mse_constant_velocity"])
     assert model.utility.n_updates >= 2 and model.utility.has_estimate
+    assert sum(len(e) for e in model.utility.evidence) > 3  # one posterior over every round's evidence
+
+
+@pytest.mark.parametrize("feedback", ["queries", "both"])
+def test_query_feedback_asks_within_its_budgets_and_logs_the_answers(tmp_path, feedback):
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0, feedback=feedback, queries_per_update=3, query_budget=5,
+                          counterfactual_episodes=2)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(1600)  # 4 rollouts of 400 steps: updates after rollouts 2 and 4
+    rows = _progress(model, tmp_path)
+    asked = [float(r["utility/queries"]) for r in rows if r.get("utility/queries")]
+    assert asked == [3.0, 5.0] and model.queries_asked == 5
+    kinds = {e.kind for e in model.utility.evidence}
+    assert kinds == ({"answer"} if feedback == "queries" else {"answer", "demonstration"})
+    assert model.utility.has_estimate
+
+
+def test_a_loaded_model_pushes_its_estimate_into_the_envs_before_its_first_rollout(tmp_path):
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0)
+    demonstrations, alternatives = synthetic_demonstrations(np.array([0.25, 0.01, 0.5, 10.0, 10.0]),
+                                                            np.array([1.0, 20.0, 5.0, 10.0, 2.0, 1.0]), 100, 300, 20.0,
+                                                            np.random.default_rng(0))
+    model.utility.update(demonstrations, alternatives)  # a confident estimate
+    model.recent_successes = [1.0, 0.0]
+    model.save(tmp_path / "model.zip")
+    loaded = HumanAwarePPO.load(tmp_path / "model.zip", env=_vec(seed=4))
+    expected = loaded.utility.shaping(loaded.preference_scale, loaded.preference_max_spread).weights
+    assert np.any(expected)
+
+    class FirstStep(BaseCallback):
+        def _on_step(self) -> bool:
+            if not hasattr(self, "seen"):
+                self.seen = self.training_env.get_attr("_estimate"), self.training_env.get_attr("_gate")
+            return True
+
+    probe = FirstStep()
+    loaded.learn(200, callback=probe, reset_num_timesteps=False)
+    estimates, gates = probe.seen
+    for estimate in estimates:
+        np.testing.assert_allclose(estimate, expected)
+    assert gates == [0.5, 0.5]
+    assert len(loaded.utility.evidence) == len(model.utility.evidence)
+
+
+def test_the_utility_callback_takes_its_own_feedback_and_old_import_paths_still_work():
+    from sb3_humanaware.callbacks import UtilityInference as moved
+
+    assert moved is UtilityInference
+    with pytest.raises(ValueError, match="feedback"):
+        UtilityInference(feedback="hints")
+    assert UtilityInference(feedback="queries").queries and not UtilityInference(feedback="queries").demonstrations
 
 
 def test_replay_alternatives_pair_each_latest_episode_with_its_still_person_replay(monkeypatch):

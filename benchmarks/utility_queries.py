@@ -85,8 +85,9 @@ def cosine(estimate: np.ndarray, true: np.ndarray) -> float:
     return float(estimate @ true / norm) if norm > 0 else 0.0
 
 
-def curve(records: np.ndarray, true_weights: np.ndarray, selection: str, args: argparse.Namespace, repeat: int) -> list[float]:
-    """cos after every ``--every`` queries (one answer/selection seed)."""
+def curve(records: np.ndarray, true_weights: np.ndarray, selection: str, args: argparse.Namespace, repeat: int
+          ) -> tuple[list[float], PreferencePosterior]:
+    """cos after every ``--every`` queries (one answer/selection seed), and the final posterior."""
     posterior = PreferencePosterior(len(true_weights), seed=repeat)
     oracle = PreferenceOracle(true_weights, args.rationality, seed=repeat)
     rng, asked, cosines = np.random.default_rng(repeat), set(), []
@@ -94,7 +95,12 @@ def curve(records: np.ndarray, true_weights: np.ndarray, selection: str, args: a
         ask_queries(posterior, records, oracle, args.every, selection, rng, asked)
         posterior.update(None)
         cosines.append(cosine(posterior.raw_direction(), true_weights))
-    return cosines
+    return cosines, posterior
+
+
+def term_spread(records: np.ndarray, weights: np.ndarray) -> float:
+    """Per-episode standard deviation of the term weights·Φ over the candidates, over the task return's."""
+    return float((records[:, 1:] @ weights).std() / records[:, 0].std())
 
 
 def main() -> None:
@@ -126,12 +132,22 @@ def main() -> None:
     ceiling = float(np.linalg.norm(true_weights[varies]) / np.linalg.norm(true_weights))
     print(f"features that vary over the candidates: {varies.astype(int).tolist()}; the best reachable cos "
           f"(a feature that never varies cannot be inferred): {ceiling:.3f}")
-    results = {selection: np.median([curve(records, true_weights, selection, args, r) for r in range(args.repeats)], axis=0)
-               for selection in QUERY_SELECTIONS}
+    runs = {selection: [curve(records, true_weights, selection, args, r) for r in range(args.repeats)]
+            for selection in QUERY_SELECTIONS}
+    results = {selection: np.median([c for c, _ in run], axis=0) for selection, run in runs.items()}
     print(f"| queries | cos active (information) | cos random | cos prior mean |")
     print("|---|---|---|---|")
     for i, n in enumerate(range(args.every, args.queries + 1, args.every)):
         print(f"| {n} | {results['information'][i]:.3f} | {results['random'][i]:.3f} | {prior_cos:.3f} |")
+    prior.resample()  # no evidence: the prior's samples
+    informed = runs["information"][0][1]
+    shaped = informed.shaping(1.0)
+    print("the robot's preference term, per-episode std over the candidates / the task return's std:")
+    print(f"  true term w_true·Φ: {term_spread(records, true_weights):.2f}; uninformed 0.3.0-style (ŵ, no confidence, "
+          f"no bound): {term_spread(records, prior.reward_weights(1.0)):.2f}; uninformed now: confidence "
+          f"{prior.confidence():.2f}, term {term_spread(records, prior.shaping(1.0).weights):.2f}")
+    print(f"  after {args.queries} active queries: confidence {shaped.confidence:.2f}, term {shaped.raw_spread_ratio:.2f} "
+          f"before the bound, {term_spread(records, shaped.weights):.2f} after it (max 1)")
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     print(f"wall {time.perf_counter() - start:.0f} s, CPU {time.process_time() - cpu + children.ru_utime:.0f} s")
     print(f"cos={results['information'][-1]:.3f}")

@@ -22,7 +22,7 @@ from sb3_humanaware.evaluation import COLUMNS, format_cell, markdown_table, mean
 TABLE_COLUMNS = COLUMNS[:5]
 TABLES = {1: "preference settings averaged", 2: "tasks", 3: "robots", 4: "ablation: without the utility module",
           5: "merge ratio"}
-_DEFAULTS = {"utility": True, "merge_ratio": 0.3}
+_DEFAULTS = {"utility": True, "merge_ratio": 1.0}
 
 
 def collect(runs: str | Path) -> list[dict[str, Any]]:

@@ -90,7 +90,7 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     cli.main(["table", "--runs", runs, "--table", "1", "--out", str(tmp_path / "t1.md")])
     table = capsys.readouterr().out
     assert "| ppo | 1 |" in table and "| humanaware_ppo | 1 |" in table
-    assert "merge_ratio=0.3" in make_table(5, __import__("sb3_humanaware.tables").tables.collect(runs))
+    assert "merge_ratio=1.0" in make_table(5, __import__("sb3_humanaware.tables").tables.collect(runs))
     cli.main(["plot", "--runs", runs, "--out", str(tmp_path / "curves.png")])
     cli.main(["plot", "--weights", str(ours), "--out", str(tmp_path / "w.png")])
     cli.main(["video", str(ours), "--out", str(tmp_path / "episode.gif")])

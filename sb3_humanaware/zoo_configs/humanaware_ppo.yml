@@ -20,10 +20,13 @@ default: &defaults
   predictor: mlp
   anticipation_interval: 5
   utility_interval: 5
-  merge_ratio: 0.3
+  feedback: replay
+  merge: power
+  merge_ratio: 1.0
   preference_prior: nonnegative
-  rationality: 1.0
+  rationality: inferred
   preference_scale: 1.0
+  preference_max_spread: 1.0
   env_kwargs:
     preference: setting1
   env_wrapper:

@@ -12,8 +12,10 @@ Boltzmann-rationally on its own return (task + w·Φ) with ``--rationality`` per
 reaches the posterior (the defaults of :class:`~sb3_humanaware.utility.PreferencePosterior`).
 
 It prints cos(ŵ, w_true) every ``--every`` queries for active selection (mutual information) and for random
-pairs (medians over ``--repeats`` answer/selection seeds), beside the prior mean's cos; the last line is
-``cos=<value>``, active selection after ``--queries`` queries.
+pairs (medians over ``--repeats`` answer/selection seeds), beside the prior mean's cos, all also over the
+features that vary across the candidates only (one that never varies, e.g. particle hits under the scripted
+feeder, cannot be inferred from any answer, which caps cos); then the shaping term's per-episode spread.
+The last line is ``cos=<value>``, active selection after ``--queries`` queries.
 """
 from __future__ import annotations
 
@@ -91,10 +93,12 @@ def curve(records: np.ndarray, true_weights: np.ndarray, selection: str, args: a
     posterior = PreferencePosterior(len(true_weights), seed=repeat)
     oracle = PreferenceOracle(true_weights, args.rationality, seed=repeat)
     rng, asked, cosines = np.random.default_rng(repeat), set(), []
+    varies = records[:, 1:].std(axis=0) > 0
     for _ in range(0, args.queries, args.every):
         ask_queries(posterior, records, oracle, args.every, selection, rng, asked)
         posterior.update(None)
-        cosines.append(cosine(posterior.raw_direction(), true_weights))
+        estimate = posterior.raw_direction()
+        cosines.append((cosine(estimate, true_weights), cosine(estimate[varies], true_weights[varies])))
     return cosines, posterior
 
 
@@ -134,11 +138,15 @@ def main() -> None:
           f"(a feature that never varies cannot be inferred): {ceiling:.3f}")
     runs = {selection: [curve(records, true_weights, selection, args, r) for r in range(args.repeats)]
             for selection in QUERY_SELECTIONS}
-    results = {selection: np.median([c for c, _ in run], axis=0) for selection, run in runs.items()}
-    print(f"| queries | cos active (information) | cos random | cos prior mean |")
-    print("|---|---|---|---|")
+    results = {selection: np.median([c for c, _ in run], axis=0) for selection, run in runs.items()}  # (points, 2)
+    prior_varying = cosine(prior.raw_direction(prior.prior_direction())[varies], true_weights[varies])
+    print("| queries | cos active (information) | cos random | cos prior mean | the same over the features that vary: "
+          "active | random | prior mean |")
+    print("|---|---|---|---|---|---|---|")
     for i, n in enumerate(range(args.every, args.queries + 1, args.every)):
-        print(f"| {n} | {results['information'][i]:.3f} | {results['random'][i]:.3f} | {prior_cos:.3f} |")
+        (active, active_varying), (random, random_varying) = results["information"][i], results["random"][i]
+        print(f"| {n} | {active:.3f} | {random:.3f} | {prior_cos:.3f} | {active_varying:.3f} | {random_varying:.3f} | "
+              f"{prior_varying:.3f} |")
     prior.resample()  # no evidence: the prior's samples
     informed = runs["information"][0][1]
     shaped = informed.shaping(1.0)
@@ -150,7 +158,7 @@ def main() -> None:
           f"before the bound, {term_spread(records, shaped.weights):.2f} after it (max 1)")
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     print(f"wall {time.perf_counter() - start:.0f} s, CPU {time.process_time() - cpu + children.ru_utime:.0f} s")
-    print(f"cos={results['information'][-1]:.3f}")
+    print(f"cos={results['information'][-1][0]:.3f}")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@
 Loads a HumanAwarePPO zip (the robot and the person trained with it), runs ``--episodes`` episodes of the
 two as in training (sampled actions, each from its own seed) and estimates the posterior once (γ = 0, the
 model's β and prior) from these demonstrations with each kind of alternatives of
-:class:`~sb3_humanaware.callbacks.UtilityInference`:
+:class:`~sb3_humanaware.utility.UtilityInference`:
 
 - ``replay``: each episode replayed from its seed with the same robot actions and a person who holds still;
 - ``counterfactual``: as many new episodes of the robot (other seeds) with a person who holds still.
@@ -24,7 +24,7 @@ import numpy as np
 import torch as th
 
 from sb3_humanaware import HumanAwarePPO, HumanInTheLoop, PreferencePosterior
-from sb3_humanaware.callbacks import episode_record, replay_record
+from sb3_humanaware.utility import episode_record, replay_record
 from sb3_humanaware.evaluation import model_human
 
 

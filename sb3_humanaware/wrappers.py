@@ -82,7 +82,7 @@ class HumanInTheLoop(gym.Wrapper):
     **Episode seeds**: every episode starts from ``env.reset(seed=episode_seed)`` of the two-agent env: the seed
     given to :meth:`reset`, or (auto-resets) one drawn from a generator seeded by the last given seed. The
     reset info and the last step's info carry ``episode_seed``, so an episode can be replayed from the same
-    start (e.g. with the same robot actions and another person, :class:`~sb3_humanaware.callbacks.UtilityInference`).
+    start (e.g. with the same robot actions and another person, :class:`~sb3_humanaware.utility.UtilityInference`).
 
     The true weights reach only the human's reward and these metrics, never the observation.
 

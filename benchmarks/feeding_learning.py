@@ -50,8 +50,8 @@ def make_env(reward_mode: str, history_length: int, setting: str):
     return factory
 
 
-def build(algo: str, out: Path, seed: int, setting: str):
-    """The model and its callbacks."""
+def build(algo: str, out: Path, seed: int, setting: str, feedback: str = "replay"):
+    """The model and its callbacks (``feedback``: HumanAwarePPO's evidence, see docs/humanaware_ppo.md)."""
     checkpoints = CheckpointCallback(100_000, str(out / "checkpoints"), name_prefix="robot")
     if algo == "ppo":
         env = make_vec_env(make_env("misaligned", 0, setting), n_envs=1, seed=seed, monitor_dir=str(out),
@@ -60,7 +60,8 @@ def build(algo: str, out: Path, seed: int, setting: str):
         return model, CallbackList([HumanCoTraining(save_path=out / "human.zip"), checkpoints])
     env = make_vec_env(make_env("estimated", 10, setting), n_envs=1, seed=seed, monitor_dir=str(out),
                        monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
-    model = HumanAwarePPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, **ROBOT_PPO_KWARGS)
+    model = HumanAwarePPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, feedback=feedback,
+                          **ROBOT_PPO_KWARGS)
     return model, checkpoints
 
 
@@ -99,6 +100,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--setting", default="setting1")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--feedback", choices=("replay", "queries", "both"), default="replay",
+                        help="HumanAwarePPO's evidence: passive replays, the person's answers to queries, or both")
     parser.add_argument("--episodes", type=int, default=20, help="evaluation episodes after training")
     parser.add_argument("--evaluate-only", action="store_true", help="evaluate the run saved in --out")
     args = parser.parse_args()
@@ -112,7 +115,7 @@ def main() -> None:
         print(json.dumps(summary, indent=2))
         return
     args.out.mkdir(parents=True, exist_ok=True)
-    model, callback = build(args.algo, args.out, args.seed, args.setting)
+    model, callback = build(args.algo, args.out, args.seed, args.setting, args.feedback)
     start = time.perf_counter()
     model.learn(args.steps, callback=callback, progress_bar=False)
     wall = time.perf_counter() - start

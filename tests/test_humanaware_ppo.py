@@ -8,13 +8,11 @@ import numpy as np
 import pytest
 import torch as th
 from fake_env import FAKE_ID, make_fake, one_torch_thread  # noqa: F401
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_humanaware import HumanAwarePPO, HumanCoTraining, HumanInTheLoop, UtilityInference
 from sb3_humanaware.utility import episode_record, replay_record, synthetic_demonstrations

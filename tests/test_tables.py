@@ -85,7 +85,7 @@ def test_ablation_rows_hold_only_runs_that_differ_in_the_tables_own_parameter():
                          name="humanaware_ppo-no_utility") for s in PREFERENCE_SETTINGS]
     merge = [record("humanaware_ppo", setting=s, human_reward=50.0, params={"merge_ratio": 0.1})
              for s in PREFERENCE_SETTINGS]
-    explicit_default = [record("humanaware_ppo", setting=s, seed=1, human_reward=1.0, params={"merge_ratio": 0.3})
+    explicit_default = [record("humanaware_ppo", setting=s, seed=1, human_reward=1.0, params={"merge_ratio": 1.0})
                         for s in PREFERENCE_SETTINGS]
     baseline = [record("ppo", setting=s, human_reward=99.0) for s in PREFERENCE_SETTINGS]
     records = ours + no_utility + merge + explicit_default + baseline
@@ -98,7 +98,7 @@ def test_ablation_rows_hold_only_runs_that_differ_in_the_tables_own_parameter():
 
     table5 = make_table(5, records)
     default_block = table5.split("all runs with")[0]
-    assert row(default_block, "merge_ratio=0.3")[1:4] == ["5/5", "2", "1.00 ± 0.00"]  # not the utility=False runs
+    assert row(default_block, "merge_ratio=1.0")[1:4] == ["5/5", "2", "1.00 ± 0.00"]  # not the utility=False runs
     assert row(default_block, "merge_ratio=0.1")[3] == "50.00 ± n/a"
     assert f"{ENV}, all runs with utility=False" in table5
 

@@ -49,9 +49,9 @@ weight γ^age has fallen below 1e-6 are dropped. It is saved with the model as t
 of the samples and ``confidence`` ∈ [0, 1] grows from 0 (the samples spread as the prior's) to 1 (all
 samples agree): (‖v̄‖ − r_0) / (1 − r_0), r_0 the prior's ‖v̄‖. The weights are then shrunk, if needed, so
 that their term's per-episode standard deviation over the stored episodes is at most ``max_spread`` times
-the task return's. The true weights never enter this module's posterior; :class:`UtilityInference` reads
-them only to log ``utility/cos_true`` and hands them to the person's side (:mod:`sb3_humanaware.oracle`),
-which answers queries.
+the task return's. The true weights never enter this module's posterior: :class:`UtilityInference` reads
+them only to log ``utility/cos_true``, and the person's side (:mod:`sb3_humanaware.oracle`) reads them from
+the env to answer queries, returning one bit per answer.
 """
 from __future__ import annotations
 

@@ -29,6 +29,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_humanaware.anticipation import fit_predictor, make_windows
+from sb3_humanaware.files import save_atomically
 from sb3_humanaware.human import HumanTransition
 from sb3_humanaware.utility import InferenceReport
 from sb3_humanaware.wrappers import HumanInTheLoop
@@ -170,7 +171,7 @@ class HumanCoTraining(BaseCallback):
     def save(self, path: str | Path) -> None:
         """Save the human learner (a PPO zip, loadable with ``load_path=`` or ``human="frozen:<path>"``)."""
         assert self.human_model is not None, "the human learner is built when training starts"
-        self.human_model.save(path)
+        save_atomically(self.human_model.save, path)
 
     def _learner_spec(self) -> dict[str, Any]:
         env = self.training_env

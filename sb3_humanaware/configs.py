@@ -3,20 +3,38 @@
 A file maps env ids (or ``default``) to an entry of zoo keys (:data:`ZOO_KEYS`) and keyword arguments
 of the algorithm's constructor. :func:`load_entry` reads a file with ``yaml.safe_load`` and checks the
 entry for an env id: unknown keys and bad values fail with a message naming the key and what is allowed.
+Values are checked against the constructor's type hints and ranges.
+
+Nothing in a file or on the command line is ``eval``'d. rl_zoo3 ``eval()``s the strings of
+:data:`EXPRESSION_KEYS` (e.g. ``policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``);
+:func:`parse_expression` reads them instead, allowing only literals, ``dict(...)`` and torch classes
+(``nn.Tanh``, ``th.optim.Adam``), and :mod:`sb3_humanaware.zoo` hands rl_zoo3 the built objects. Dotted paths
+(``policy``, ``env_wrapper``, ``vec_env_wrapper``, ``callback``) must name classes of :data:`TRUSTED_PACKAGES`.
 The packaged files (``sb3_humanaware/zoo_configs/<algo>.yml``, also ``zoo_configs/`` in the repository)
 are used when no file is given, so the CLI works without a checkout.
 """
 from __future__ import annotations
 
+import ast
+import importlib
 import inspect
+import re
+import types
+import typing
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+import torch as th
 import yaml
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 from humanaware_envs.registration import ENV_IDS
 from stable_baselines3 import PPO, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.ppo import HumanAwarePPO
@@ -37,6 +55,20 @@ ZOO_KEYS = frozenset({
     "n_timesteps", "policy", "n_envs", "normalize", "env_wrapper", "vec_env_wrapper",
     "callback", "frame_stack", "env_kwargs", "monitor_kwargs", "noise_type", "noise_std", "policy_kwargs",
 })
+#: Keys whose string values rl_zoo3 would ``eval()``; we parse them with :func:`parse_expression`.
+EXPRESSION_KEYS = frozenset({"policy_kwargs", "normalize", "monitor_kwargs", "replay_buffer_kwargs"})
+#: Top-level packages whose classes a dotted path may name (importing them runs no user code).
+TRUSTED_PACKAGES = ("sb3_humanaware", "humanaware_envs", "stable_baselines3", "sb3_contrib", "rl_zoo3", "gymnasium")
+#: Integer arguments that must be >= 1 (counts and sizes).
+_POSITIVE = frozenset({
+    "n_steps", "batch_size", "n_epochs", "n_envs", "anticipation_interval", "anticipation_epochs",
+    "anticipation_batch_size", "anticipation_windows", "utility_interval", "counterfactual_episodes",
+    "success_gate_episodes", "archive_size", "buffer_size", "policy_delay", "stats_window_size", "train_freq",
+})
+#: Keys that rl_zoo3 turns from ``lin_<number>`` into a linear schedule.
+_SCHEDULES = frozenset({"learning_rate", "clip_range", "clip_range_vf"})
+_CLASS_ROOTS: dict[str, Any] = {"nn": th.nn, "th": th, "torch": th}
+_DOTTED = {"policy": BasePolicy, "env_wrapper": gym.Wrapper, "vec_env_wrapper": VecEnvWrapper, "callback": BaseCallback}
 _NOT_FROM_YAML = {"self", "policy", "env", "device", "verbose", "seed", "tensorboard_log", "_init_setup_model",
                   "observation_spaces", "action_spaces"}
 
@@ -88,29 +120,151 @@ def load_entry(algo: str, env_id: str, path: str | Path | None = None) -> dict[s
 
 
 def validate_entry(algo: str, entry: dict[str, Any], where: str = "entry") -> None:
-    """Check an entry's keys and the values this package cares about; raise :class:`ConfigError` naming them."""
+    """Check an entry's keys and values (types from the constructor's hints, ranges, safe expressions and
+    trusted dotted paths); raise :class:`ConfigError` naming the key and what is allowed."""
     allowed = ZOO_KEYS | constructor_keys(algo)
     unknown = sorted(set(entry) - allowed)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {unknown} for {algo}; allowed: {sorted(allowed)}")
     if "n_timesteps" not in entry:
         raise ConfigError(f"{where}: n_timesteps is required")
-    _check(where, "n_timesteps", entry["n_timesteps"], lambda v: isinstance(v, (int, float)) and v > 0, "a number > 0")
-    _check(where, "n_envs", entry.get("n_envs", 1), lambda v: isinstance(v, int) and v >= 1, "an integer >= 1")
+    _check(where, "n_timesteps", entry["n_timesteps"], _is_number(lambda v: v > 0), "a number > 0")
+    _check(where, "n_envs", entry.get("n_envs", 1), lambda v: _is_int(v) and v >= 1, "an integer >= 1")
     _check(where, "policy", entry.get("policy", "MlpPolicy"), lambda v: isinstance(v, str), "a policy name")
     env_kwargs = entry.get("env_kwargs", {})
     _check(where, "env_kwargs", env_kwargs, lambda v: isinstance(v, dict), "a mapping")
     preference = env_kwargs.get("preference", "setting0")
     _check(where, "env_kwargs.preference", preference, lambda v: v in PREFERENCE_SETTINGS, f"one of {sorted(PREFERENCE_SETTINGS)}")
+    _check_types(algo, entry, where)
     for key in ("learning_rate", "gamma", "gae_lambda", "clip_range", "merge_ratio", "ent_coef", "tau"):
-        if key in entry:
-            _check(where, key, entry[key], lambda v: isinstance(v, (int, float)) and v >= 0, "a number >= 0")
+        if key in entry and not isinstance(entry[key], str):
+            _check(where, key, entry[key], _is_number(lambda v: v >= 0), "a number >= 0")
     for key in ("gamma", "gae_lambda", "merge_ratio"):
         if key in entry:
             _check(where, key, entry[key], lambda v: v <= 1, "a number in [0, 1]")
-    for key in ("env_wrapper", "callback"):
-        if key in entry:
+    for key in EXPRESSION_KEYS & set(entry):
+        build_expression(key, entry[key], where)
+    for key, base in _DOTTED.items():
+        if key in entry and (key != "policy" or "." in entry[key]):
             _check(where, key, entry[key], _is_dotted_list, "a dotted path or a list of paths / {path: {kwargs}}")
+            for path in _dotted_paths(entry[key]):
+                resolve_class(path, base, f"{where}: {key}")
+
+
+def build_entry(entry: dict[str, Any], where: str = "entry") -> dict[str, Any]:
+    """The entry with the strings of :data:`EXPRESSION_KEYS` built by :func:`parse_expression` and the dotted
+    paths checked: what rl_zoo3 may receive (it ``eval()``s only strings)."""
+    built = dict(entry)
+    for key in EXPRESSION_KEYS & set(built):
+        built[key] = build_expression(key, built[key], where)
+    for key, base in _DOTTED.items():
+        if key in built and (key != "policy" or "." in str(built[key])):
+            for path in _dotted_paths(built[key]):
+                resolve_class(path, base, f"{where}: {key}")
+    return built
+
+
+def build_expression(key: str, value: Any, where: str = "entry") -> Any:
+    """A value of :data:`EXPRESSION_KEYS` as an object: strings through :func:`parse_expression`; then checked
+    (``normalize`` is a bool or a mapping, the others mappings)."""
+    built = parse_expression(f"{where}: {key}", value) if isinstance(value, str) else value
+    allowed = (bool, dict) if key == "normalize" else (dict,)
+    kind = "True, False or a mapping (dict(norm_obs=True, norm_reward=False))" if key == "normalize" else "a mapping, e.g. dict(net_arch=[64, 64])"
+    _check(where, key, value, lambda _: isinstance(built, allowed), kind)
+    return built
+
+
+def parse_expression(where: str, text: str) -> Any:
+    """The value of an rl-zoo expression string, e.g. ``"dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.Tanh)"``,
+    read without ``eval``: literals, lists, tuples, ``{...}`` and ``dict(key=value, ...)``, and torch module or
+    optimizer classes (``nn.Tanh``, ``th.nn.ReLU``, ``th.optim.Adam``). Anything else raises :class:`ConfigError`."""
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as error:
+        raise ConfigError(f"{where}: {text!r} is not an expression ({error.msg}); allowed: {_EXPRESSIONS}") from None
+    return _build(tree.body, where, text)
+
+
+_EXPRESSIONS = "literals, [...], {...}, dict(key=value, ...) and torch classes such as nn.Tanh"
+
+
+def _build(node: ast.AST, where: str, text: str) -> Any:
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) and isinstance(node.operand, ast.Constant) \
+            and _is_number(lambda _: True)(node.operand.value):
+        return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+    if isinstance(node, (ast.List, ast.Tuple)):
+        items = [_build(item, where, text) for item in node.elts]
+        return items if isinstance(node, ast.List) else tuple(items)
+    if isinstance(node, ast.Dict) and all(key is not None for key in node.keys):
+        return {_build(key, where, text): _build(value, where, text) for key, value in zip(node.keys, node.values)}
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args \
+            and all(keyword.arg is not None for keyword in node.keywords):
+        return {keyword.arg: _build(keyword.value, where, text) for keyword in node.keywords}
+    if isinstance(node, (ast.Attribute, ast.Name)):
+        found = _torch_class(ast.unparse(node))
+        if found is not None:
+            return found
+    raise ConfigError(f"{where}: {ast.unparse(node)!r} is not allowed in {text!r}; allowed: {_EXPRESSIONS}")
+
+
+def _torch_class(dotted: str) -> type | None:
+    """``nn.Tanh``, ``th.nn.ReLU``, ``torch.optim.Adam``: a torch module or optimizer class, else None."""
+    root, *names = dotted.split(".")
+    value = _CLASS_ROOTS.get(root)
+    for name in names:
+        if value is None or name.startswith("_"):
+            return None
+        value = getattr(value, name, None)
+    if isinstance(value, type) and issubclass(value, (th.nn.Module, th.optim.Optimizer)):
+        return value
+    return None
+
+
+def resolve_class(path: str, base: type, where: str) -> type:
+    """The class a dotted path names; it must live in :data:`TRUSTED_PACKAGES` and subclass ``base``."""
+    module_name, _, name = path.rpartition(".")
+    if module_name.split(".")[0] not in TRUSTED_PACKAGES:
+        raise ConfigError(f"{where}: {path!r} is outside the trusted packages; allowed: classes of {list(TRUSTED_PACKAGES)}")
+    try:
+        found = getattr(importlib.import_module(module_name), name)
+    except (ImportError, AttributeError) as error:
+        raise ConfigError(f"{where}: cannot import {path!r} ({error})") from None
+    if not (isinstance(found, type) and issubclass(found, base)):
+        raise ConfigError(f"{where}: {path!r} is not a subclass of {base.__module__}.{base.__qualname__}")
+    return found
+
+
+def parse_value(key: str, text: str, option: str = "--params") -> Any:
+    """A ``key:value`` value from the command line: a Python literal (``0.1``, ``False``, ``[64, 64]``, ``'text'``);
+    for :data:`EXPRESSION_KEYS` also an expression :func:`parse_expression` accepts (kept as text, as rl_zoo3 writes
+    it); otherwise a bare word (``dynamic``, ``lin_3e-4``). Anything else raises :class:`ConfigError`."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+        pass
+    if key in EXPRESSION_KEYS:
+        build_expression(key, text, option)
+        return text
+    if _WORD.fullmatch(text):
+        return text
+    raise ConfigError(f"{option}: bad value {text!r} for {key}: not a Python literal; write e.g. {key}:0.1, "
+                      f"{key}:True, {key}:[64, 64] or {key}:'text'")
+
+
+def parse_pairs(pairs: Iterable[str], option: str = "--params") -> dict[str, Any]:
+    """``key:value`` pairs of the command line (``merge_ratio:0.1 utility:False``), values by :func:`parse_value`."""
+    parsed = {}
+    for pair in pairs:
+        key, sep, value = pair.partition(":")
+        if not sep or not key.isidentifier():
+            raise ConfigError(f"{option}: bad pair {pair!r}; write key:value, e.g. merge_ratio:0.1")
+        parsed[key] = parse_value(key, value, option)
+    return parsed
+
+
+_WORD = re.compile(r"[^\s()\[\]{}'\"`;=,]+")
 
 
 def _is_dotted_list(value: Any) -> bool:
@@ -123,6 +277,92 @@ def _is_dotted_list(value: Any) -> bool:
         if not isinstance(item, str) or "." not in item:
             return False
     return True
+
+
+def _dotted_paths(value: Any) -> list[str]:
+    items = value if isinstance(value, list) else [value]
+    return [next(iter(item)) if isinstance(item, dict) else item for item in items]
+
+
+def _type_hints(algo: str) -> dict[str, Any]:
+    try:
+        return typing.get_type_hints(ALGORITHMS[algo].__init__)
+    except (NameError, TypeError):  # unresolvable annotations: the ranges below still apply
+        return {}
+
+
+def _check_types(algo: str, entry: dict[str, Any], where: str) -> None:
+    hints = _type_hints(algo)
+    for key, value in entry.items():
+        if key in ZOO_KEYS or key not in hints:
+            continue
+        if key in _SCHEDULES and isinstance(value, str):
+            _check(where, key, value, _is_schedule, "a number or lin_<number> (a linear schedule)")
+            continue
+        if key in _POSITIVE and hints[key] is int:
+            _check(where, key, value, lambda v: _is_int(v) and v >= 1, "an integer >= 1")
+        _check(where, key, value, lambda v: _matches(v, hints[key]), _describe(hints[key]))
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(test: Callable[[Any], bool]) -> Callable[[Any], bool]:
+    return lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and test(v)
+
+
+def _is_schedule(value: str) -> bool:
+    kind, _, number = value.partition("_")
+    try:
+        return kind == "lin" and float(number) >= 0
+    except ValueError:
+        return False
+
+
+def _matches(value: Any, hint: Any) -> bool:
+    """Whether a YAML / command-line value fits a constructor type hint (unknown kinds of hint: yes)."""
+    origin = typing.get_origin(hint)
+    if hint is Any:
+        return True
+    if origin in (typing.Union, types.UnionType):
+        return any(_matches(value, member) for member in typing.get_args(hint))
+    if hint is None or hint is type(None):
+        return value is None
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return _is_int(value)
+    if hint is float:
+        return _is_number(lambda _: True)(value)
+    if hint is str:
+        return isinstance(value, str)
+    if hint is dict or origin is dict:
+        return isinstance(value, dict)
+    if hint in (list, tuple) or origin in (list, tuple):
+        return isinstance(value, (list, tuple))
+    if origin is type:
+        return isinstance(value, type)
+    if origin is Callable:
+        return callable(value)
+    return isinstance(value, hint) if isinstance(hint, type) else True
+
+
+def _describe(hint: Any) -> str:
+    """A type hint in words, for error messages."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return " or ".join(dict.fromkeys(_describe(member) for member in typing.get_args(hint)))
+    names = {bool: "True or False", int: "an integer", float: "a number", str: "a string", type(None): "None", dict: "a mapping"}
+    origin = typing.get_origin(hint) or hint
+    if origin in names:
+        return names[origin]
+    if origin in (list, tuple):
+        return "a list"
+    if origin is Callable:
+        return "a schedule"
+    if origin is type:
+        return "a class (not available from YAML or the command line)"
+    return getattr(hint, "__name__", str(hint))
 
 
 def _check(where: str, key: str, value: Any, ok: Any, allowed: str) -> None:

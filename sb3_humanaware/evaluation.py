@@ -1,9 +1,13 @@
 """The paper's evaluation: episodes of a trained robot with a chosen person, and their metrics.
 
-Columns (per episode, then mean ± 95 % confidence interval over episodes): the person's reward
+Columns (per episode, then mean and 95 % confidence interval over episodes): the person's reward
 (task + true preference), the weighted penalties of particle hits, force on non-target and high forces
 (Σ_t w_i φ_i with the true weights, in reward units, as the paper reports them), the other two
 penalties, and the success rate. Actions are sampled, as in the paper, unless ``deterministic``.
+
+Intervals: Student-t (mean ± half-width) for the rewards and penalties; for rates (:data:`RATES`), which
+live in [0, 1], the Wilson score interval over 0/1 episodes and a percentile bootstrap over runs' rates,
+both inside [0, 1] (written ``mean [low, high]``).
 """
 from __future__ import annotations
 
@@ -30,6 +34,9 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("penalty_particle_velocity", "Particle velocity"),
     ("task_reward", "Task reward"),
 )
+#: Columns that are rates in [0, 1].
+RATES = frozenset({"success"})
+_Z95 = 1.959964
 # two-sided 95 % Student-t quantiles for 1 … 30 degrees of freedom (beyond: the normal 1.96)
 _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
         2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
@@ -44,6 +51,31 @@ def mean_ci(values: Iterable[float]) -> tuple[float, float]:
         return float(array[0]), 0.0
     t = _T95[len(array) - 2] if len(array) - 1 <= len(_T95) else 1.96
     return float(array.mean()), float(t * array.std(ddof=1) / math.sqrt(len(array)))
+
+
+def wilson_interval(successes: float, n: int) -> tuple[float, float]:
+    """The 95 % Wilson score interval of a rate from ``successes`` out of ``n`` trials (inside [0, 1])."""
+    p, z2 = successes / n, _Z95**2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = _Z95 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def confidence_interval(values: Iterable[float], rate: bool = False, resamples: int = 10_000) -> tuple[float, float, float]:
+    """(mean, low, high) of the 95 % confidence interval of the mean. Student-t; for a ``rate``, Wilson when every
+    value is 0 or 1 (episodes), else a percentile bootstrap (seeded, so reproducible), so that it stays in [0, 1]."""
+    array = np.asarray(list(values), dtype=np.float64)
+    if len(array) == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(array.mean())
+    if not rate or len(array) == 1:
+        half = mean_ci(array)[1]
+        return mean, mean - half, mean + half
+    if np.isin(array, (0.0, 1.0)).all():
+        return (mean, *wilson_interval(float(array.sum()), len(array)))
+    means = np.random.default_rng(0).choice(array, size=(resamples, len(array))).mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return mean, float(low), float(high)
 
 
 def model_human(model: Any) -> HumanPolicy | None:
@@ -92,13 +124,16 @@ def evaluate(
     return rows
 
 
-def summarise(rows: list[dict[str, float]]) -> dict[str, tuple[float, float]]:
-    """Mean ± 95 % CI of each column over the rows."""
-    return {key: mean_ci(row[key] for row in rows) for key, _ in COLUMNS}
+def summarise(rows: list[dict[str, float]]) -> dict[str, tuple[float, float, float]]:
+    """(mean, low, high) of each column's 95 % confidence interval over the rows (:func:`confidence_interval`)."""
+    return {key: confidence_interval((row[key] for row in rows), rate=key in RATES) for key, _ in COLUMNS}
 
 
-def format_cell(mean: float, ci: float, digits: int = 2) -> str:
-    return f"{mean:.{digits}f} ± {ci:.{digits}f}"
+def format_cell(mean: float, low: float, high: float, digits: int = 2) -> str:
+    """``mean ± half-width`` for a symmetric interval, else ``mean [low, high]``."""
+    if math.isclose(high - mean, mean - low, rel_tol=1e-9, abs_tol=1e-12):
+        return f"{mean:.{digits}f} ± {high - mean:.{digits}f}"
+    return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:
@@ -107,7 +142,7 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def summary_markdown(summary: dict[str, tuple[float, float]]) -> str:
+def summary_markdown(summary: dict[str, tuple[float, float, float]]) -> str:
     header = [title for _, title in COLUMNS]
     return markdown_table(header, [[format_cell(*summary[key]) for key, _ in COLUMNS]])
 
@@ -120,6 +155,6 @@ def rows_csv(rows: list[dict[str, float]]) -> str:
 
 
 def results_record(rows: list[dict[str, float]], **metadata: Any) -> dict[str, Any]:
-    """The evaluation record ``table`` reads (JSON-ready): metadata, the summary as [mean, ci] and the rows."""
+    """The evaluation record ``table`` reads (JSON-ready): metadata, the summary as [mean, low, high] and the rows."""
     summary = {key: list(value) for key, value in summarise(rows).items()}
     return {**metadata, "summary": summary, "episodes": rows}

@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+import shutil
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -21,7 +22,33 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         temporary.unlink(missing_ok=True)
 
 
+@contextmanager
+def atomic_directory(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary folder beside ``path``; rename it to ``path`` (which must not exist) when the block
+    succeeds, so that the folder appears with all its files or not at all; delete it when the block fails."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    shutil.rmtree(temporary, ignore_errors=True)
+    temporary.mkdir()
+    try:
+        yield temporary
+        os.rename(temporary, path)
+    finally:
+        shutil.rmtree(temporary, ignore_errors=True)
+
+
 def write_atomically(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through :func:`atomic_path`."""
     with atomic_path(path) as temporary:
         temporary.write_text(text)
+
+
+def save_atomically(save: Callable[[Path], object], path: str | Path, suffix: str = ".zip") -> Path:
+    """Call ``save(temporary)`` (e.g. an SB3 ``model.save``) and rename the result to ``path``; a path without a
+    suffix gets ``suffix``, as SB3 adds ``.zip``. Return the final path."""
+    path = Path(path)
+    path = path if path.suffix else path.with_suffix(suffix)
+    with atomic_path(path) as temporary:
+        save(temporary)
+    return path

@@ -9,13 +9,25 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 from humanaware_envs.preferences import PREFERENCE_FEATURES, resolve_preference_weights  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
+from sb3_humanaware.checkpoints import saved_steps  # noqa: E402
 from sb3_humanaware.files import atomic_path  # noqa: E402
-from sb3_humanaware.runs import read_spec  # noqa: E402
+from sb3_humanaware.runs import final_model, latest_checkpoint, read_spec  # noqa: E402
 
 CURVES = (("metrics/human_reward", "human reward"), ("metrics/success", "success rate"))
+#: Series with at most this many points are drawn with markers (a single point is otherwise invisible).
+MARKERS_UP_TO = 30
+
+
+class NothingToPlot(ValueError):
+    """A run that does not have the data of a figure (yet); the message says what is missing and why."""
+
+
+def _marker(n_points: int) -> str | None:
+    return "o" if n_points <= MARKERS_UP_TO else None
 
 
 def scalars(folder: str | Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
@@ -46,41 +58,62 @@ def learning_curves(runs: str | Path, out: str | Path, env: str | None = None, s
             series = [s for s in (scalars(f, tag) for f in folders) if len(s[0])]
             if not series:
                 continue
-            grid = np.linspace(max(s[0][0] for s in series), min(s[0][-1] for s in series), 100)
+            grid = np.unique(np.linspace(max(s[0][0] for s in series), min(s[0][-1] for s in series), 100))
             values = np.stack([np.interp(grid, s, v) for s, v in series])
             mean, std = values.mean(0), values.std(0)
-            axis.plot(grid, mean, label=f"{label} ({len(series)})")
+            axis.plot(grid, mean, label=f"{label} ({len(series)})", marker=_marker(min(len(s) for s, _ in series)))
             axis.fill_between(grid, mean - std, mean + std, alpha=0.2)
+        if not axis.lines:
+            axis.text(0.5, 0.5, "no finished training episode yet", ha="center", transform=axis.transAxes)
         axis.set_xlabel("environment steps")
         axis.set_title(title)
-        axis.legend()
+        if axis.lines:
+            axis.legend()
     return _save(figure, out)
 
 
 def weight_trajectory(folder: str | Path, out: str | Path) -> Path:
-    """ŵ per feature (unit raw-feature weights) vs steps, the true direction dashed, and cos(ŵ, w_true)."""
+    """ŵ per feature (unit raw-feature weights) vs steps, the true direction dashed, and cos(ŵ, w_true) beside the
+    prior mean's; readable from the first posterior update on. Raises :class:`NothingToPlot` before it."""
     spec = read_spec(folder)
     true = resolve_preference_weights(spec.setting, None)
     true = true / np.linalg.norm(true)
+    series = [(i, name, *scalars(folder, f"utility/w_{name}")) for i, name in enumerate(PREFERENCE_FEATURES)]
+    if not any(len(steps) for _, _, steps, _ in series):
+        raise NothingToPlot(missing_estimate(Path(folder)))
     figure, (left, right) = plt.subplots(1, 2, figsize=(12, 4))
-    found = False
-    for i, name in enumerate(PREFERENCE_FEATURES):
-        steps, values = scalars(folder, f"utility/w_{name}")
+    for i, name, steps, values in series:
         if len(steps):
-            found = True
-            line, = left.plot(steps, values, label=name)
+            line, = left.plot(steps, values, label=name, marker=_marker(len(steps)))
             left.axhline(true[i], color=line.get_color(), linestyle="--")
-    if not found:
-        raise ValueError(f"{folder} has no utility/w_* scalars (is it a HumanAwarePPO run with the utility module?)")
     left.set_title("ŵ (solid) and the true direction (dashed)")
     left.set_xlabel("environment steps")
     left.legend()
-    steps, values = scalars(folder, "utility/cos_true")
-    right.plot(steps, values)
-    right.set_ylim(-1, 1)
-    right.set_title("cos(ŵ, w_true)")
+    for tag, label, style in (("utility/cos_true", "cos(ŵ, w_true)", "-"), ("utility/cos_true_prior_mean", "prior mean", ":")):
+        steps, values = scalars(folder, tag)
+        if len(steps):
+            right.plot(steps, values, linestyle=style, marker=_marker(len(steps)), label=label)
+    right.set_ylim(-1.05, 1.05)
+    right.set_title("cosine with the true weights (1: the true direction)")
     right.set_xlabel("environment steps")
+    right.legend()
     return _save(figure, out)
+
+
+def missing_estimate(folder: Path) -> str:
+    """Why a run has no preference estimate (yet), in words."""
+    spec = read_spec(folder)
+    if spec.algo != "humanaware_ppo":
+        return f"{folder} is a {spec.algo} run: only HumanAwarePPO runs estimate the person's preference"
+    entry = yaml.safe_load((folder / "config.yml").read_text())[spec.env]
+    if not entry.get("utility", True):
+        return f"{folder} was trained with utility=False: it has no preference estimate"
+    interval, rollout = entry.get("utility_interval", 5), entry.get("n_steps", 4000) * entry.get("n_envs", 1)
+    model, checkpoint = final_model(folder), latest_checkpoint(folder)
+    steps = saved_steps(model) if model is not None else (checkpoint[1] if checkpoint is not None else 0)
+    return (f"{folder} has no preference estimate yet: the posterior is first updated after utility_interval={interval} "
+            f"rollouts of {rollout} steps ({interval * rollout} steps), and this run has {steps}; "
+            "train longer, or set --params utility_interval:1")
 
 
 def _save(figure: plt.Figure, out: str | Path) -> Path:

@@ -17,6 +17,7 @@ Everything ``predict()`` needs is in the policy (the extractor holds the predict
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -42,6 +43,7 @@ from sb3_humanaware.callbacks import (
     UtilityInference,
     placeholder_env,
 )
+from sb3_humanaware.files import save_atomically
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.utility import PreferencePosterior
 from sb3_humanaware.wrappers import EPISODE_METRIC_KEYS, HumanInTheLoop
@@ -287,9 +289,13 @@ class HumanAwarePPO(PPO):
 
     # ----------------------------------------------------------------- persistence
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        """SB3's save; a file path is written atomically (a temporary file, then renamed)."""
         if self.human_learner is not None:
             self.human_timesteps = self.human_learner.num_timesteps
-        super().save(path, exclude, include)
+        if isinstance(path, (str, Path)):
+            save_atomically(lambda temporary: super(HumanAwarePPO, self).save(temporary, exclude, include), path)
+        else:
+            super().save(path, exclude, include)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "anticipation_model", "anticipation_optimizer", "utility", "human_learner"]

@@ -6,19 +6,24 @@ Layout (``runs/`` by default)::
         run.json        what was asked: name, algo, env, setting, seed, timesteps, params (written first)
         config.yml      the single hyperparameter entry handed to rl_zoo3 (safe YAML)
         human.zip       the co-trained person of PPO/TD3 baselines (HumanAwarePPO keeps it in its zip)
-        zoo/<algo>/<env-name>_<i>/   rl_zoo3's own run folder(s): checkpoints, the final <env-name>.zip
+        zoo/<algo>/<env-name>_<i>/   rl_zoo3's own run folder(s) (one per start): its logs, the final
+                        <env-name>.zip and checkpoints/<steps>/ (:mod:`sb3_humanaware.checkpoints`)
         tb/             TensorBoard logs
-        eval.json       what ``evaluate_run`` measured (``table`` reads it)
+        eval.json       the run's own evaluation (``run``, ``eval --replace``; ``table`` reads it)
+        eval-<tag>.json other evaluations (``eval``), beside it
 
 ``name`` is the method's label in tables and plots (default: the algorithm key; e.g.
-``humanaware_ppo-no_utility`` for an ablation). A run that was interrupted resumes from its latest
-checkpoint when trained again with the same arguments (MADDPG, trained outside rl_zoo3, has no checkpoints).
+``humanaware_ppo-no_utility`` for an ablation). A run is finished when its final model holds the budget's
+steps. Trained again with the same arguments, an unfinished run resumes from its latest readable checkpoint
+(robot, person and VecNormalize statistics together); a run with other arguments is refused once it has
+trained anything. MADDPG, trained outside rl_zoo3, has no checkpoints.
 """
 from __future__ import annotations
 
 import json
 import re
 import shutil
+import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,13 +32,11 @@ import yaml
 from humanaware_envs.multiagent import parallel_env
 from stable_baselines3.common.logger import configure
 
-from sb3_humanaware import zoo
+from sb3_humanaware import checkpoints, zoo
 from sb3_humanaware.configs import ALGORITHMS, ZOO_KEYS, ConfigError, check_env_id, load_entry, validate_entry
 from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, results_record, rows_csv
-from sb3_humanaware.files import write_atomically
+from sb3_humanaware.files import atomic_path, save_atomically, write_atomically
 from sb3_humanaware.maddpg import MADDPG
-
-_CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip$")
 
 
 @dataclass(frozen=True)
@@ -71,9 +74,23 @@ def final_model(folder: Path) -> Path | None:
 
 
 def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
-    """The checkpoint with the most steps of any of the run's rl_zoo3 folders."""
-    found = [(p, int(m.group(1))) for p in folder.glob("zoo/*/*/rl_model_*_steps.zip") if (m := _CHECKPOINT.search(p.name))]
-    return max(found, key=lambda item: item[1]) if found else None
+    """The readable checkpoint with the most steps of any of the run's rl_zoo3 folders: (its folder, steps)."""
+    return checkpoints.latest_checkpoint(folder.glob("zoo/*/*/checkpoints/*"))
+
+
+def finished(folder: Path) -> bool:
+    """Whether the run's final model holds at least the budget's steps."""
+    model = final_model(folder)
+    if model is None:
+        return False
+    try:
+        return checkpoints.saved_steps(model) >= read_spec(folder).timesteps
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return False
+
+
+def _trained_anything(folder: Path) -> bool:
+    return any(folder.glob("zoo/*/*/*.zip")) or any(folder.glob("zoo/*/*/checkpoints/*/"))
 
 
 def read_spec(folder: str | Path) -> RunSpec:
@@ -83,44 +100,60 @@ def read_spec(folder: str | Path) -> RunSpec:
     return RunSpec(**json.loads(path.read_text()))
 
 
-def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 50_000, progress: bool = True) -> Path:
-    """Train (or resume, or skip if finished) one run through rl_zoo3; return its folder."""
+def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000, progress: bool = True) -> Path:
+    """Train (or resume, or skip if finished) one run through rl_zoo3; return its folder.
+
+    Everything is checked before anything is written, so a refused start leaves nothing behind that would
+    refuse the corrected one. Interrupted by SIGINT / SIGTERM, it raises
+    :class:`~sb3_humanaware.checkpoints.TrainingInterrupted` after saving a checkpoint."""
     if spec.algo not in ALGORITHMS:
         raise ConfigError(f"unknown algorithm {spec.algo!r}; valid: {sorted(ALGORITHMS)}")
     check_env_id(spec.env)
     if spec.timesteps < 1:
         raise ConfigError(f"timesteps must be >= 1, got {spec.timesteps}")
+    if save_freq < 0:
+        raise ConfigError(f"save_freq must be >= 0 (0: checkpoints on interrupts only), got {save_freq}")
     entry = load_entry(spec.algo, spec.env, spec.config)
-    folder = spec.folder(runs)
-    folder.mkdir(parents=True, exist_ok=True)
-    existing = read_spec(folder) if (folder / "run.json").is_file() else spec
-    if existing != spec:
-        raise ConfigError(f"{folder} holds a run with other arguments ({existing}); choose another --name or --runs")
-    write_atomically(folder / "run.json", json.dumps(asdict(spec), indent=2))
-    if final_model(folder) is not None:
-        return folder
     entry.update(n_timesteps=spec.timesteps, env_kwargs={**entry.get("env_kwargs", {}), "preference": spec.setting})
     entry.update(spec.params)
-    validate_entry(spec.algo, entry, where=f"{spec.label} with params {spec.params}")
+    validate_entry(spec.algo, entry, where="--params")
+    folder = spec.folder(runs)
+    if (folder / "run.json").is_file() and read_spec(folder) != spec and _trained_anything(folder):
+        raise ConfigError(f"{folder} holds a run with other arguments ({read_spec(folder)}); choose another --name or --runs")
+    write_atomically(folder / "run.json", json.dumps(asdict(spec), indent=2))
+    if finished(folder):
+        return folder
+    checkpoint = latest_checkpoint(folder) if spec.algo != "maddpg" else None
     if spec.algo != "maddpg":
-        _point_human_callbacks(entry, folder / "human.zip")
+        human = checkpoint[0] / checkpoints.HUMAN if checkpoint is not None else None
+        _point_human_callbacks(entry, folder / "human.zip", human if human is not None and human.is_file() else None)
     write_atomically(folder / "config.yml", yaml.safe_dump({spec.env: entry}, sort_keys=False))
     if spec.algo == "maddpg":
         _train_maddpg(spec, folder, entry)
         return folder
     arguments = ["--algo", spec.algo, "--env", spec.env, "--seed", str(spec.seed), "--conf-file", str(folder / "config.yml"),
                  "-f", str(folder / "zoo"), "-tb", str(folder / "tb"), "--save-freq", str(save_freq), "--eval-freq", "-1"]
-    checkpoint = latest_checkpoint(folder)
     steps = spec.timesteps
     if checkpoint is not None:
-        if checkpoint[1] >= spec.timesteps:  # stopped after its last checkpoint: that is the final model
-            shutil.copyfile(checkpoint[0], checkpoint[0].with_name(f"{env_name(spec.env)}.zip"))
+        if checkpoint[1] >= spec.timesteps:  # stopped after its last step: the checkpoint is the final model
+            _finish_from(checkpoint[0], folder, env_name(spec.env))
             return folder
         steps = spec.timesteps - checkpoint[1]
-        arguments += ["-i", str(checkpoint[0])]
+        arguments += ["-i", str(checkpoint[0] / checkpoints.MODEL)]
     arguments += ["-n", str(steps)] + (["-P"] if progress else [])
-    zoo.main(["train", *arguments])
+    zoo.run(["train", *arguments])
     return folder
+
+
+def _finish_from(checkpoint: Path, folder: Path, name: str) -> None:
+    """Make a checkpoint that holds the whole budget the run's final model (the person and statistics too)."""
+    zoo_run = checkpoint.parent.parent
+    copies = [(checkpoint / checkpoints.MODEL, zoo_run / f"{name}.zip"), (checkpoint / checkpoints.HUMAN, folder / "human.zip"),
+              (checkpoint / name / "vecnormalize.pkl", zoo_run / name / "vecnormalize.pkl")]
+    for source, target in copies:
+        if source.is_file():
+            with atomic_path(target) as temporary:
+                shutil.copyfile(source, temporary)
 
 
 def _train_maddpg(spec: RunSpec, folder: Path, entry: dict[str, Any]) -> None:
@@ -132,12 +165,12 @@ def _train_maddpg(spec: RunSpec, folder: Path, entry: dict[str, Any]) -> None:
     model.learn(spec.timesteps)
     out = folder / "zoo" / "maddpg" / f"{env_name(spec.env)}_1"
     out.mkdir(parents=True, exist_ok=True)
-    model.save(out / f"{env_name(spec.env)}.zip")
+    save_atomically(model.save, out / f"{env_name(spec.env)}.zip")
     env.close()
 
 
-def _point_human_callbacks(entry: dict[str, Any], human_path: Path) -> None:
-    """Have HumanCoTraining save the person next to the run (and resume from it)."""
+def _point_human_callbacks(entry: dict[str, Any], human_path: Path, resume: Path | None) -> None:
+    """Have HumanCoTraining save the person next to the run, and resume from the checkpoint's person (``resume``)."""
     callbacks = entry.get("callback", [])
     callbacks = callbacks if isinstance(callbacks, list) else [callbacks]
     pointed = []
@@ -145,8 +178,9 @@ def _point_human_callbacks(entry: dict[str, Any], human_path: Path) -> None:
         name, kwargs = (next(iter(callback.items())) if isinstance(callback, dict) else (callback, {}))
         if name.endswith("HumanCoTraining"):
             kwargs = {**(kwargs or {}), "save_path": str(human_path)}
-            if human_path.is_file():
-                kwargs["load_path"] = str(human_path)
+            kwargs.pop("load_path", None)
+            if resume is not None:
+                kwargs["load_path"] = str(resume)
         pointed.append({name: kwargs} if kwargs else name)
     if pointed:
         entry["callback"] = pointed
@@ -175,8 +209,9 @@ def run_human(folder: Path, model: Any, human: str) -> Any:
 
 
 def evaluate_run(folder: str | Path, episodes: int = 20, human: str = "co-trained", seed: int = 1000,
-                 deterministic: bool = False) -> dict[str, Any]:
-    """Evaluate a run's final model; write ``eval.json`` and ``eval_episodes.csv`` into the run folder."""
+                 deterministic: bool = False, name: str = "eval") -> dict[str, Any]:
+    """Evaluate a run's final model; write ``<name>.json`` and ``<name>_episodes.csv`` into the run folder
+    (``eval``: the run's own evaluation, which ``table`` reads; see :func:`evaluation_name` for others)."""
     folder = Path(folder)
     spec = read_spec(folder)
     model = load_run_model(folder)
@@ -184,6 +219,12 @@ def evaluate_run(folder: str | Path, episodes: int = 20, human: str = "co-traine
     rows = evaluate(model, env, episodes=episodes, seed=seed, deterministic=deterministic)
     env.close()
     record = results_record(rows, run=asdict(spec), human=human, seed=seed, deterministic=deterministic)
-    write_atomically(folder / "eval.json", json.dumps(record, indent=2))
-    write_atomically(folder / "eval_episodes.csv", rows_csv(rows))
+    write_atomically(folder / f"{name}.json", json.dumps(record, indent=2))
+    write_atomically(folder / f"{name}_episodes.csv", rows_csv(rows))
     return record
+
+
+def evaluation_name(human: str, episodes: int, seed: int, deterministic: bool) -> str:
+    """The file stem of an evaluation beside the run's own: ``eval-<human>-<episodes>ep-seed<seed>[-deterministic]``."""
+    person = re.sub(r"[^A-Za-z0-9_.-]+", "_", human)
+    return f"eval-{person}-{episodes}ep-seed{seed}" + ("-deterministic" if deterministic else "")

@@ -1,7 +1,7 @@
 """The paper's tables from evaluated runs (``eval.json`` in each run folder, see :mod:`sb3_humanaware.runs`).
 
-Each cell is the mean ± 95 % CI over runs (seeds, and settings where a table averages them) of each run's
-mean over its evaluation episodes. Where no run of a group ever completed the task (success rate 0),
+Each cell is the mean and 95 % CI over runs (seeds, and settings where a table averages them) of each run's
+mean over its evaluation episodes (Student-t; the success rate: a percentile bootstrap, inside [0, 1]). Where no run of a group ever completed the task (success rate 0),
 the other cells read "/", as in the paper.
 
 - Table 1: preference settings averaged, one block per env.
@@ -17,7 +17,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, Callable
 
-from sb3_humanaware.evaluation import COLUMNS, format_cell, markdown_table, mean_ci
+from sb3_humanaware.evaluation import COLUMNS, RATES, confidence_interval, format_cell, markdown_table
 
 TABLE_COLUMNS = COLUMNS[:5]
 TABLES = {1: "preference settings averaged", 2: "tasks", 3: "robots", 4: "ablation: without the utility module",
@@ -50,7 +50,7 @@ def _block(title: str, records: list[dict[str, Any]], row_key: Callable[[dict[st
     for name in sorted(groups):
         means = groups[name]
         never = all(m["success"] == 0 for m in means)
-        cells = [format_cell(*mean_ci(m[key] for m in means)) if key == "success" or not never else "/"
+        cells = [format_cell(*confidence_interval((m[key] for m in means), rate=key in RATES)) if key == "success" or not never else "/"
                  for key, _ in TABLE_COLUMNS]
         rows.append([name, str(len(means)), *cells])
     return f"**{title}**\n\n" + markdown_table(["Method", "Runs", *(t for _, t in TABLE_COLUMNS)], rows)

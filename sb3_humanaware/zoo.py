@@ -3,13 +3,23 @@
 rl_zoo3's ``--algo`` accepts only keys of ``rl_zoo3.ALGOS``; this module adds ours
 (:data:`~sb3_humanaware.configs.ZOO_ALGORITHMS`: ``humanaware_ppo``, ``ppo_coopt``) and hands over to
 rl_zoo3's own ``train()`` / ``enjoy()``, so everything else is the zoo's (ExperimentManager, logs,
-checkpoints, evaluation, ``enjoy``). It also
+evaluation, ``enjoy``). It also
 
-- adds ``--gym-packages humanaware_envs`` (the env ids) and, for ``train`` without ``--conf-file``, the
+- adds ``--gym-packages humanaware_envs`` (the env ids), ``-f runs/zoo`` (:data:`LOG_FOLDER`, in place of the
+  zoo's ``logs``) and, for ``train`` without ``--conf-file``, the
   packaged hyperparameter file of the algorithm; a given or packaged file is checked first with
   :func:`~sb3_humanaware.configs.load_entry` (safe YAML, unknown keys and bad values named);
+- evaluates nothing: ``-params`` / ``--env-kwargs`` values are read as literals
+  (:func:`~sb3_humanaware.configs.parse_value`, where rl_zoo3 ``eval()``s them), and the expression strings of
+  a file (``policy_kwargs: "dict(...)"``) are built by :func:`~sb3_humanaware.configs.build_entry` before the
+  zoo sees them; bad values end in one line naming them (also those the model's constructor refuses);
+- checkpoints with :class:`~sb3_humanaware.checkpoints.RunCheckpoint` instead of the zoo's
+  ``CheckpointCallback`` (every ``--save-freq`` steps and on SIGINT / SIGTERM: the robot, the person and the
+  VecNormalize statistics together, in ``<log folder>/<algo>/<env>_<i>/checkpoints/<steps>/``); an interrupted
+  run saves no final model and exits with 128 + the signal number;
 - continues the step counter when resuming with ``-i checkpoint.zip`` (rl_zoo3 would restart it at 0,
-  which would also restart HumanAwarePPO's schedule): ``-n`` is then the number of *further* steps.
+  which would also restart HumanAwarePPO's schedule): ``-n`` is then the number of *further* steps;
+- writes the final model and its VecNormalize statistics atomically.
 
 The zoo applies ``env_wrapper`` outside its Monitor, so the Monitor records the task reward; the
 paper's metrics reach TensorBoard through the ``EpisodeMetrics`` callback (``metrics/*``).
@@ -18,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 from typing import Any
@@ -25,28 +36,105 @@ from typing import Any
 import rl_zoo3
 import rl_zoo3.train
 from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.utils import StoreDict
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CheckpointCallback
 
-from sb3_humanaware.configs import ZOO_ALGORITHMS, check_env_id, default_config, load_entry
+from sb3_humanaware import HumanCoTraining
+from sb3_humanaware.checkpoints import RunCheckpoint, TrainingInterrupted
+from sb3_humanaware.configs import (
+    ZOO_ALGORITHMS,
+    ConfigError,
+    build_entry,
+    check_env_id,
+    default_config,
+    load_entry,
+    parse_pairs,
+    validate_entry,
+)
+from sb3_humanaware.files import save_atomically
 
 COMMANDS = ("train", "enjoy")
+#: Default ``-f`` of both commands (rl_zoo3's is ``logs`` in the working directory): under the CLI's runs root.
+LOG_FOLDER = "runs/zoo"
+USAGE = f"usage: python -m sb3_humanaware.zoo {{{'|'.join(COMMANDS)}}} [rl_zoo3 arguments]"
+HELP = f"""{USAGE}
+
+rl_zoo3's train and enjoy with this package's algorithms ({', '.join(ZOO_ALGORITHMS)}) and env ids registered.
+  train  --algo ALGO --env ID [...]   default hyperparameters: the packaged zoo_configs/<algo>.yml;
+         checkpoints (robot, person, VecNormalize) every --save-freq steps and on SIGINT/SIGTERM;
+         -i <checkpoint>/model.zip resumes with the step counter continued (-n: further steps)
+  enjoy  --algo ALGO --env ID [...]
+-f (the log folder) defaults to {LOG_FOLDER} for both.
+-params and --env-kwargs values are Python literals or bare words; nothing is evaluated.
+All arguments: python -m sb3_humanaware.zoo train --help (rl_zoo3's own list)."""
+
+
+class LiteralDict(StoreDict):
+    """rl_zoo3's ``key:value`` argparse action with the values read by :func:`~sb3_humanaware.configs.parse_value`
+    (literals or bare words) instead of ``eval``."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        try:
+            setattr(namespace, self.dest, parse_pairs(values, option_string or self.dest))
+        except ConfigError as error:
+            raise argparse.ArgumentError(self, str(error)) from None
 
 
 class ResumingExperimentManager(ExperimentManager):
-    """rl_zoo3's ExperimentManager that keeps a resumed model's step counter (``reset_num_timesteps=False``)."""
+    """rl_zoo3's ExperimentManager with safe hyperparameters, our checkpoints, and a resumed step counter."""
+
+    checkpoint: RunCheckpoint | None = None
+
+    def setup_experiment(self) -> Any:
+        try:
+            return super().setup_experiment()
+        except ConfigError:
+            raise
+        except (ValueError, AssertionError) as error:  # the constructor refused a combination of values
+            raise ConfigError(f"{self.algo} cannot be built with these hyperparameters: {error}") from None
+
+    def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
+        where = f"{self.config} [{self.env_name.gym_id}]"
+        if self.algo in ZOO_ALGORITHMS:
+            validate_entry(self.algo, hyperparams, where=where)
+        return super()._preprocess_hyperparams(build_entry(hyperparams, where=where))
+
+    def create_callbacks(self) -> None:
+        save_freq, self.save_freq = self.save_freq, 0
+        super().create_callbacks()
+        self.save_freq = save_freq
+        assert not any(isinstance(callback, CheckpointCallback) for callback in self.callbacks)
+        humans = [callback for callback in self.callbacks if isinstance(callback, HumanCoTraining)]
+        self.checkpoint = RunCheckpoint(os.path.join(self.save_path, "checkpoints"), max(save_freq, 0),
+                                        env_name=str(self.env_name), humans=humans)
+        self.callbacks.append(self.checkpoint)
 
     def learn(self, model: BaseAlgorithm) -> None:
-        if not self.continue_training:
-            return super().learn(model)
-        kwargs: dict[str, Any] = {"reset_num_timesteps": False}
+        kwargs: dict[str, Any] = {"reset_num_timesteps": not self.continue_training}
         if self.log_interval > -1:
             kwargs["log_interval"] = self.log_interval
+        elif self.log_interval < -1:
+            kwargs["log_interval"] = None
         if self.callbacks:
             kwargs["callback"] = self.callbacks
         try:
             model.learn(self.n_timesteps, **kwargs)
-        except KeyboardInterrupt:  # as the zoo: save what was learnt
-            pass
+        finally:
+            assert model.env is not None
+            model.env.close()
+        if self.checkpoint is not None and self.checkpoint.saved is not None:
+            raise TrainingInterrupted(self.checkpoint.signum or 0, model.num_timesteps, self.checkpoint.saved)
+
+    def save_trained_model(self, model: BaseAlgorithm) -> None:
+        print(f"Saving to {self.save_path}")
+        save_atomically(model.save, f"{self.save_path}/{self.env_name}.zip")
+        if hasattr(model, "save_replay_buffer") and self.save_replay_buffer:
+            save_atomically(model.save_replay_buffer, os.path.join(self.save_path, "replay_buffer.pkl"))
+        normalize = model.get_vec_normalize_env()
+        if self.normalize and normalize is not None:
+            save_atomically(lambda path: normalize.save(str(path)), os.path.join(self.params_path, "vecnormalize.pkl"))
 
 
 def register_algorithms() -> None:
@@ -57,14 +145,16 @@ def register_algorithms() -> None:
 def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
     """The rl_zoo3 arguments with our defaults added; checks the hyperparameter file for ``train``."""
     if command not in COMMANDS:
-        raise SystemExit(f"unknown command {command!r}; use one of {list(COMMANDS)}")
+        raise SystemExit(f"unknown command {command!r}; use one of {list(COMMANDS)}\n{USAGE}")
     arguments = list(arguments)
     if "--gym-packages" not in arguments:
         arguments += ["--gym-packages", "humanaware_envs"]
-    if command == "train":
+    if not {"-f", "--log-folder"} & set(arguments):
+        arguments += ["-f", LOG_FOLDER]
+    if command == "train" and not {"-h", "--help"} & set(arguments):
         known, _ = _train_parser().parse_known_args(arguments)
         if known.algo is None or known.env is None:
-            raise SystemExit("train needs --algo and --env")
+            raise SystemExit("train needs --algo and --env (see: python -m sb3_humanaware.zoo train --help)")
         if known.algo not in ZOO_ALGORITHMS:
             return arguments  # one of rl_zoo3's own algorithms: its own file and checks
         check_env_id(known.env)
@@ -82,20 +172,41 @@ def _train_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Run rl_zoo3's ``train`` or ``enjoy`` with our algorithms registered."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+def run(argv: list[str]) -> None:
+    """Run rl_zoo3's ``train`` or ``enjoy`` with our algorithms registered; errors are raised
+    (:class:`ConfigError`, :class:`TrainingInterrupted`)."""
     if not argv:
-        raise SystemExit(f"usage: python -m sb3_humanaware.zoo {{{'|'.join(COMMANDS)}}} [rl_zoo3 arguments]")
+        raise SystemExit(USAGE)
+    if argv[0] in ("-h", "--help"):
+        print(HELP)
+        return
     command, arguments = argv[0], prepare_arguments(argv[0], argv[1:])
     register_algorithms()
     rl_zoo3.train.ExperimentManager = ResumingExperimentManager
+    rl_zoo3.train.StoreDict = LiteralDict
     warnings.filterwarnings("ignore", message="HumanInTheLoop wraps a Monitor")  # the zoo's order, see above
     sys.argv = [f"sb3_humanaware.zoo {command}", *arguments]
     if command == "train":
         rl_zoo3.train.train()
     else:
-        importlib.import_module("rl_zoo3.enjoy").enjoy()  # imported late: it needs requests (the zoo extra)
+        enjoy = importlib.import_module("rl_zoo3.enjoy")  # imported late: it needs requests (the zoo extra)
+        enjoy.StoreDict = LiteralDict
+        enjoy.enjoy()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """The command line: :func:`run`, with errors as one line and interrupts as exit status 128 + signal."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        run(argv)
+    except ConfigError as error:
+        raise SystemExit(f"sb3_humanaware.zoo: {error}") from None
+    except TrainingInterrupted as interrupted:
+        print(f"sb3_humanaware.zoo: {interrupted}", file=sys.stderr)
+        raise SystemExit(128 + interrupted.signum) from None
+    except KeyboardInterrupt:
+        print("sb3_humanaware.zoo: stopped at once by a second Ctrl-C; the last complete checkpoint stays", file=sys.stderr)
+        raise SystemExit(130) from None
 
 
 if __name__ == "__main__":

@@ -73,6 +73,11 @@ def learning_curves(runs: str | Path, out: str | Path, env: str | None = None, s
 
 
 def weight_trajectory(folder: str | Path, out: str | Path) -> Path:
+    """Save :func:`weight_figure` of a run as a PNG; return its path."""
+    return _save(weight_figure(folder), out)
+
+
+def weight_figure(folder: str | Path) -> plt.Figure:
     """ŵ per feature (unit raw-feature weights) vs steps, the true direction dashed, and cos(ŵ, w_true) beside the
     prior mean's; readable from the first posterior update on. Raises :class:`NothingToPlot` before it."""
     spec = read_spec(folder)
@@ -97,7 +102,7 @@ def weight_trajectory(folder: str | Path, out: str | Path) -> Path:
     right.set_title("cosine with the true weights (1: the true direction)")
     right.set_xlabel("environment steps")
     right.legend()
-    return _save(figure, out)
+    return figure
 
 
 def missing_estimate(folder: Path) -> str:

@@ -2,21 +2,28 @@
 from __future__ import annotations
 
 import json
+import shlex
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+import torch as th
 import yaml
 from fake_env import one_torch_thread  # noqa: F401
 from humanaware_envs.registration import ENV_IDS
 
-from sb3_humanaware import cli, zoo
+from sb3_humanaware import HumanAwarePPO, __version__, cli, plots, zoo
+from sb3_humanaware.checkpoints import saved_steps
 from sb3_humanaware.configs import ALGORITHMS, CONFIG_DIR, ConfigError, load_entry, load_file
-from sb3_humanaware.evaluation import mean_ci
-from sb3_humanaware.runs import RunSpec, final_model, latest_checkpoint, train_run
+from sb3_humanaware.evaluation import confidence_interval, mean_ci, summarise, summary_markdown
+from sb3_humanaware.runs import RunSpec, final_model, finished, latest_checkpoint, train_run
 from sb3_humanaware.sweep import grid
 from sb3_humanaware.tables import make_table
 
 ENV = "humanaware/FeedingSawyer-v0"
+README = Path(__file__).parent.parent / "README.md"
 TINY = ["n_steps:200", "batch_size:100", "n_epochs:1"]
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -53,11 +60,32 @@ def test_mean_ci_uses_student_t():
     assert mean == 2.0 and half == pytest.approx(4.303 * 1.0 / np.sqrt(3), rel=1e-3)
 
 
-def test_rl_zoo_train_and_enjoy_with_our_algorithm(tmp_path):
+def test_rate_intervals_stay_inside_zero_one():
+    mean, low, high = confidence_interval([0.0, 1.0, 0.0], rate=True)  # Wilson score interval, 1 of 3
+    assert mean == pytest.approx(1 / 3) and (low, high) == pytest.approx((0.0615, 0.7923), abs=1e-4)
+    assert confidence_interval([1.0] * 4, rate=True)[2] == 1.0 and confidence_interval([0.0] * 4, rate=True)[1] == 0.0
+    assert 0.0 <= confidence_interval([0.05, 0.1, 0.0], rate=True)[1] <= confidence_interval([0.05, 0.1, 0.0], rate=True)[2] <= 1
+    rows = [{"human_reward": r, "penalty_particle_hit": 0.0, "penalty_force_nontarget": 0.0, "penalty_high_forces": 0.0,
+             "success": s, "penalty_velocity": 0.0, "penalty_particle_velocity": 0.0, "task_reward": 0.0}
+            for r, s in ((1.0, 1.0), (2.0, 0.0), (3.0, 0.0))]
+    table = summary_markdown(summarise(rows))
+    assert "2.00 ± 2.48" in table and "0.33 [0.06, 0.79]" in table
+
+
+def test_rl_zoo_train_and_enjoy_with_our_algorithm(tmp_path, monkeypatch):
+    def no_eval(*args):
+        raise AssertionError(f"rl_zoo3 evaluated {args[0]!r}")
+
+    for module in ("rl_zoo3.exp_manager", "rl_zoo3.utils"):  # rl_zoo3's eval() of policy_kwargs and -params
+        monkeypatch.setattr(f"{module}.eval", no_eval, raising=False)
     zoo.main(["train", "--algo", "humanaware_ppo", "--env", ENV, "-n", "400", "-f", str(tmp_path), "--eval-freq", "-1",
-              "-params", "n_steps:200", "batch_size:100", "n_epochs:1"])
+              "-params", "n_steps:200", "batch_size:100", "n_epochs:1", "foresight:5",
+              "policy_kwargs:dict(net_arch=dict(pi=[16], vf=[16]), activation_fn=nn.ReLU)"])
     run = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0_1"
     assert (run / "humanaware-FeedingSawyer-v0.zip").is_file()
+    model = HumanAwarePPO.load(run / "humanaware-FeedingSawyer-v0.zip", device="cpu")
+    assert model.policy_kwargs["activation_fn"] is th.nn.ReLU and model.policy_kwargs["net_arch"]["pi"] == [16]
+    assert model.foresight == 5
     zoo.main(["enjoy", "--algo", "humanaware_ppo", "--env", ENV, "-f", str(tmp_path), "--no-render", "-n", "20"])
     with pytest.raises(SystemExit, match="unknown command"):
         zoo.main(["fly"])
@@ -68,24 +96,32 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     cli.main(["train", "--algo", "ppo", "--timesteps", "400", "--runs", runs, "--save-freq", "200", "--no-progress",
               "--params", *TINY])
     folder = tmp_path / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
-    assert final_model(folder) is not None and (folder / "human.zip").is_file()
-    assert latest_checkpoint(folder)[1] == 400
-    # an interrupted longer run resumes from the checkpoint and continues the step counter
+    assert finished(folder) and (folder / "human.zip").is_file()
+    checkpoint, steps = latest_checkpoint(folder)
+    assert steps == 200 and {p.name for p in checkpoint.iterdir()} == {"model.zip", "human.zip", "checkpoint.json"}
+    # a longer budget: not finished, so it resumes from the checkpoint and continues the step counter
     final_model(folder).unlink()
     spec = json.loads((folder / "run.json").read_text())
     (folder / "run.json").write_text(json.dumps({**spec, "timesteps": 600}))
     cli.main(["train", "--algo", "ppo", "--timesteps", "600", "--runs", runs, "--save-freq", "200", "--no-progress",
               "--params", *TINY])
-    assert final_model(folder).parent.name.endswith("_2") and latest_checkpoint(folder)[1] == 600
-    cli.main(["run", "--algo", "humanaware_ppo", "--timesteps", "800", "--runs", runs, "--no-progress", "--episodes", "1",
+    assert final_model(folder).parent.name.endswith("_2") and saved_steps(final_model(folder)) == 600
+    assert latest_checkpoint(folder)[1] == 400
+    cli.main(["run", "--algo", "humanaware_ppo", "--timesteps", "400", "--runs", runs, "--no-progress", "--episodes", "1",
               "--params", *TINY, "anticipation_interval:1", "utility_interval:1", "counterfactual_episodes:1"])
     ours = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
     assert (ours / "curves.png").is_file() and (ours / "weights.png").is_file()
     for run in (folder, ours):
+        own = (run / "eval.json").read_text() if (run / "eval.json").is_file() else None
         cli.main(["eval", str(run), "--episodes", "2", "--csv", str(run / "x.csv"), "--markdown", str(run / "x.md")])
-        record = json.loads((run / "eval.json").read_text())
-        assert len(record["episodes"]) == 2 and set(record["summary"]) >= {"human_reward", "success"}
+        beside = json.loads((run / "eval-co-trained-2ep-seed1000.json").read_text())
+        assert len(beside["episodes"]) == 2 and set(beside["summary"]) >= {"human_reward", "success"}
         assert (run / "x.csv").read_text().count("\n") == 3
+        assert (run / "eval.json").read_text() == own if own is not None else not (run / "eval.json").exists()
+        if own is not None:
+            assert len(json.loads(own)["episodes"]) == 1  # the run's own evaluation is left alone
+    cli.main(["eval", str(folder), "--episodes", "3", "--replace"])
+    assert len(json.loads((folder / "eval.json").read_text())["episodes"]) == 3
     capsys.readouterr()
     cli.main(["table", "--runs", runs, "--table", "1", "--out", str(tmp_path / "t1.md")])
     table = capsys.readouterr().out
@@ -100,6 +136,88 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
         cli.main(["video", str(ours), "--out", str(tmp_path / "episode.avi")])
     with pytest.raises(SystemExit, match="other arguments"):
         cli.main(["train", "--algo", "ppo", "--timesteps", "999", "--runs", runs, "--params", *TINY])
+
+
+def test_weights_plot_is_readable_after_one_update_and_short_runs_say_what_is_missing(tmp_path, capsys):
+    runs = str(tmp_path)
+    folder = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    # the README's main job as written, with a tiny budget: fewer rollouts than utility_interval (5)
+    command = next(line for line in README.read_text().splitlines() if "sb3-humanaware run" in line)
+    words = shlex.split(command.split("&&")[-1])
+    assert words[:2] == ["sb3-humanaware", "run"]
+    cli.main([*words[2:], "--timesteps", "200", "--episodes", "1", "--runs", runs, "--no-progress", "--params", *TINY])
+    out = capsys.readouterr().out
+    assert "preference estimate: none" in out and "utility_interval=5 rollouts of 200 steps" in out
+    assert (folder / "eval.json").is_file() and (folder / "curves.png").is_file() and not (folder / "weights.png").exists()
+    with pytest.raises(SystemExit, match="no preference estimate yet"):
+        cli.main(["plot", "--weights", str(folder), "--out", str(tmp_path / "w.png")])
+    # one posterior update: every series is a single point, drawn with a marker; the cosine panel has data
+    cli.main(["train", "--algo", "humanaware_ppo", "--timesteps", "200", "--runs", runs, "--name", "one", "--no-progress",
+              "--params", *TINY, "utility_interval:1", "counterfactual_episodes:1"])
+    figure = plots.weight_figure(tmp_path / "one" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0")
+    weights, cosine = figure.axes
+    points = [line for line in weights.lines if len(line.get_xdata()) == 1]
+    assert len(points) == 5 and all(line.get_marker() == "o" for line in points)
+    assert cosine.lines and all(len(line.get_xdata()) == 1 and line.get_marker() == "o" for line in cosine.lines)
+    assert -1 <= cosine.lines[0].get_ydata()[0] <= 1
+
+
+def test_hostile_params_and_configs_are_refused_without_running_them(tmp_path):
+    marker = tmp_path / "pwned"
+    payload = f"__import__('os').system('touch {marker}')"
+    for params in ([f"policy_kwargs:{payload}"], [f"normalize:{payload}"], [f"n_steps:{payload}"],
+                   ["callback:os.system"], [f"policy_kwargs:dict(activation_fn={payload})"]):
+        with pytest.raises(SystemExit, match="not allowed|not a Python literal|trusted packages"):
+            cli.main(["train", "--algo", "ppo", "--timesteps", "200", "--runs", str(tmp_path), "--params", *params])
+    config = tmp_path / "evil.yml"
+    entry = yaml.safe_load((CONFIG_DIR / "ppo.yml").read_text())["default"]
+    config.write_text(yaml.safe_dump({ENV: {**entry, "policy_kwargs": payload}}))
+    with pytest.raises(SystemExit, match="not allowed"):
+        cli.main(["train", "--algo", "ppo", "--timesteps", "200", "--runs", str(tmp_path), "--config", str(config)])
+    with pytest.raises(SystemExit):  # the zoo's own -params: argparse refuses it (rl_zoo3 would eval it)
+        zoo.main(["train", "--algo", "ppo", "--env", ENV, "-f", str(tmp_path), "-params", f"policy_kwargs:{payload}"])
+    with pytest.raises(SystemExit, match="not allowed"):
+        zoo.main(["train", "--algo", "ppo", "--env", ENV, "-f", str(tmp_path), "--conf-file", str(config)])
+    assert not marker.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["evil.yml"]
+
+
+def test_bad_values_get_one_line_and_the_corrected_command_then_works(tmp_path):
+    runs = str(tmp_path)
+    folder = tmp_path / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    script = Path(sys.executable).with_name("sb3-humanaware")
+    failed = subprocess.run([str(script), "train", "--algo", "ppo", "--timesteps", "200", "--runs", runs, "--params", "n_steps:abc"],
+                            capture_output=True, text=True, timeout=300)
+    assert failed.returncode == 1 and failed.stderr.count("\n") == 1 and "Traceback" not in failed.stderr
+    assert "bad value 'abc' for n_steps; allowed: an integer >= 1" in failed.stderr
+    with pytest.raises(SystemExit, match="bad value -5 for n_steps; allowed: an integer >= 1"):
+        cli.main(["train", "--algo", "ppo", "--timesteps", "200", "--runs", runs, "--params", "n_steps:-5"])
+    assert not folder.exists()  # nothing written before the values were checked
+    # a value only the constructor refuses (PPO: batch_size > 1): one line, and nothing that blocks the fix
+    with pytest.raises(SystemExit, match="ppo cannot be built with these hyperparameters: .*batch_size"):
+        cli.main(["train", "--algo", "ppo", "--timesteps", "200", "--runs", runs, "--no-progress",
+                  "--params", "n_steps:200", "batch_size:1"])
+    cli.main(["train", "--algo", "ppo", "--timesteps", "200", "--runs", runs, "--no-progress", "--params", *TINY])
+    assert finished(folder) and json.loads((folder / "run.json").read_text())["params"]["batch_size"] == 100
+
+
+def test_zoo_help_version_and_defaults(capsys):
+    zoo.main(["--help"])
+    assert "usage: python -m sb3_humanaware.zoo" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        zoo.main(["train", "--help"])
+    assert exit_.value.code == 0 and "--algo" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"sb3-humanaware {__version__}"
+    for command in ("train", "run", "eval", "plot", "sweep"):
+        with pytest.raises(SystemExit):
+            cli.main([command, "--help"])
+        text = capsys.readouterr().out
+        assert "``" not in text and ":func:" not in text
+    assert "(default: 500000)" in text and "(default: 20)" in text
+    arguments = zoo.prepare_arguments("train", ["--algo", "ppo", "--env", ENV])
+    assert arguments[arguments.index("-f") + 1] == zoo.LOG_FOLDER  # not rl_zoo3's logs/ in the working directory
+    assert zoo.prepare_arguments("enjoy", ["-f", "x"]).count("-f") == 1
 
 
 def test_table_marks_never_completed_tasks_and_rejects_unknown_tables():

@@ -1,0 +1,130 @@
+"""Checkpoints: real SIGINT / SIGTERM on a real `sb3-humanaware train`, the resume, unreadable checkpoints, atomicity."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from fake_env import one_torch_thread  # noqa: F401
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from sb3_humanaware import HumanAwarePPO
+from sb3_humanaware.checkpoints import CheckpointWarning, RunCheckpoint, latest_checkpoint, saved_steps
+from sb3_humanaware.files import atomic_directory
+from sb3_humanaware.runs import final_model, finished
+from sb3_humanaware.runs import latest_checkpoint as run_checkpoint
+
+TINY = ["n_steps:100", "batch_size:100", "n_epochs:1"]
+SCRIPT = Path(sys.executable).with_name("sb3-humanaware")
+
+
+def _command(algo: str, runs: Path, timesteps: int, *params: str) -> list[str]:
+    script = [str(SCRIPT)] if SCRIPT.is_file() else [sys.executable, "-m", "sb3_humanaware.cli"]
+    return [*script, "train", "--algo", algo, "--timesteps", str(timesteps), "--runs", str(runs), "--no-progress",
+            "--params", *TINY, *params]
+
+
+def _environment() -> dict[str, str]:
+    return {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
+
+
+def _interrupt(command: list[str], signum: int, after: str) -> tuple[int, str]:
+    """Start ``command``, send ``signum`` once its output shows ``after`` (training is under way); (rc, stderr)."""
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_environment())
+    assert process.stdout is not None and process.stderr is not None
+    for line in process.stdout:
+        if after in line:
+            process.send_signal(signum)
+            break
+    process.stdout.read()
+    stderr = process.stderr.read()
+    return process.wait(timeout=300), stderr
+
+
+def _rerun(command: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run(command, capture_output=True, text=True, env=_environment(), timeout=600)
+
+
+def test_sigint_saves_robot_person_and_evidence_and_the_same_command_resumes_to_the_budget(tmp_path):
+    command = _command("humanaware_ppo", tmp_path, 600, "utility_interval:2", "counterfactual_episodes:1")
+    folder = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    rc, stderr = _interrupt(command, signal.SIGINT, after="acceptance")  # after the first posterior update
+    assert rc == 130 and "stopped by SIGINT" in stderr and "Traceback" not in stderr
+    assert final_model(folder) is None and not finished(folder)
+    checkpoint, steps = run_checkpoint(folder)
+    assert 200 <= steps < 600
+    saved = HumanAwarePPO.load(checkpoint / "model.zip", device="cpu")
+    assert saved.num_timesteps == steps and saved.utility.n_updates >= 1  # the evidence, at the same step count
+    assert saved.human_learner is not None and saved.human_learner.num_timesteps == steps  # the person, in step
+
+    done = _rerun(command)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "Loading pretrained agent" in done.stdout
+    final = saved_steps(final_model(folder))
+    assert 600 <= final < 700 and finished(folder)
+    model = HumanAwarePPO.load(final_model(folder), device="cpu")
+    assert model.human_learner.num_timesteps == final and model.utility.n_updates > saved.utility.n_updates
+    assert _rerun(command).returncode == 0 and saved_steps(final_model(folder)) == final  # finished: left alone
+
+
+def test_sigterm_saves_robot_and_person_together_and_the_rerun_skips_a_truncated_checkpoint(tmp_path):
+    command = _command("ppo", tmp_path, 600)
+    folder = tmp_path / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    rc, stderr = _interrupt(command, signal.SIGTERM, after="total_timesteps")
+    assert rc == 128 + signal.SIGTERM and "stopped by SIGTERM" in stderr and "Traceback" not in stderr
+    assert final_model(folder) is None
+    checkpoint, steps = run_checkpoint(folder)
+    assert 100 <= steps < 600 and saved_steps(checkpoint / "human.zip") == steps
+    # a later checkpoint whose model was cut short (a full disk, a crash of the file system)
+    broken = checkpoint.with_name(str(steps + 100))
+    shutil.copytree(checkpoint, broken)
+    data = (broken / "model.zip").read_bytes()
+    (broken / "model.zip").write_bytes(data[: len(data) // 2])
+    manifest = json.loads((broken / "checkpoint.json").read_text())
+    (broken / "checkpoint.json").write_text(json.dumps({**manifest, "steps": steps + 100}))
+
+    done = _rerun(command)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "skipping the unreadable checkpoint" in done.stderr and str(broken) in done.stderr
+    assert f"checkpoints/{steps}/human.zip" in done.stdout  # the person resumed from the same checkpoint
+    final = saved_steps(final_model(folder))
+    assert 600 <= final < 700
+    assert saved_steps(folder / "human.zip") == final  # robot and person stayed in step
+
+
+def _cartpole_ppo() -> PPO:
+    env = VecNormalize(DummyVecEnv([lambda: gym.make("CartPole-v1")]))
+    return PPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1, policy_kwargs={"net_arch": [8]}, seed=0)
+
+
+def test_periodic_checkpoints_hold_the_vecnormalize_statistics_and_unreadable_ones_are_skipped(tmp_path):
+    model = _cartpole_ppo()
+    model.learn(160, callback=RunCheckpoint(tmp_path, save_freq=64, env_name="CartPole-v1", verbose=0))
+    assert sorted(int(p.name) for p in tmp_path.iterdir()) == [64, 128]  # at rollout starts, every >= 64 steps
+    path, steps = latest_checkpoint(tmp_path.iterdir())
+    assert (path, steps) == (tmp_path / "128", 128)
+    statistics = VecNormalize.load(str(path / "CartPole-v1" / "vecnormalize.pkl"), DummyVecEnv([lambda: gym.make("CartPole-v1")]))
+    assert statistics.obs_rms.count > 100 and not np.allclose(statistics.obs_rms.var, 1.0)
+    data = (path / "model.zip").read_bytes()
+    (path / "model.zip").write_bytes(data[:-100])  # cut short
+    with pytest.warns(CheckpointWarning, match="128"):
+        assert latest_checkpoint(tmp_path.iterdir()) == (tmp_path / "64", 64)
+    (tmp_path / "64" / "checkpoint.json").unlink()  # never completed
+    with pytest.warns(CheckpointWarning):
+        assert latest_checkpoint(tmp_path.iterdir()) is None
+
+
+def test_a_failed_checkpoint_leaves_no_folder(tmp_path):
+    with pytest.raises(RuntimeError):
+        with atomic_directory(tmp_path / "100") as temporary:
+            (temporary / "model.zip").write_bytes(b"partial")
+            raise RuntimeError("disk full")
+    assert list(tmp_path.iterdir()) == []

@@ -58,10 +58,12 @@ def learning_curves(runs: str | Path, out: str | Path, env: str | None = None, s
             series = [s for s in (scalars(f, tag) for f in folders) if len(s[0])]
             if not series:
                 continue
-            grid = np.unique(np.linspace(max(s[0][0] for s in series), min(s[0][-1] for s in series), 100))
+            start, end = max(s[0] for s, _ in series), min(s[-1] for s, _ in series)
+            grid = np.unique(np.concatenate([s for s, _ in series]))  # the runs' own steps, no invented points
+            grid = grid[(grid >= start) & (grid <= end)]
             values = np.stack([np.interp(grid, s, v) for s, v in series])
             mean, std = values.mean(0), values.std(0)
-            axis.plot(grid, mean, label=f"{label} ({len(series)})", marker=_marker(min(len(s) for s, _ in series)))
+            axis.plot(grid, mean, label=f"{label} ({len(series)})", marker=_marker(len(grid)))
             axis.fill_between(grid, mean - std, mean + std, alpha=0.2)
         if not axis.lines:
             axis.text(0.5, 0.5, "no finished training episode yet", ha="center", transform=axis.transAxes)

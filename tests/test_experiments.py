@@ -145,7 +145,7 @@ def test_weights_plot_is_readable_after_one_update_and_short_runs_say_what_is_mi
     command = next(line for line in README.read_text().splitlines() if "sb3-humanaware run" in line)
     words = shlex.split(command.split("&&")[-1])
     assert words[:2] == ["sb3-humanaware", "run"]
-    cli.main([*words[2:], "--timesteps", "200", "--episodes", "1", "--runs", runs, "--no-progress", "--params", *TINY])
+    cli.main([*words[1:], "--timesteps", "200", "--episodes", "1", "--runs", runs, "--no-progress", "--params", *TINY])
     out = capsys.readouterr().out
     assert "preference estimate: none" in out and "utility_interval=5 rollouts of 200 steps" in out
     assert (folder / "eval.json").is_file() and (folder / "curves.png").is_file() and not (folder / "weights.png").exists()

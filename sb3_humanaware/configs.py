@@ -34,7 +34,7 @@ from stable_baselines3 import PPO, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.vec_env import VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.ppo import HumanAwarePPO
@@ -285,8 +285,8 @@ def _dotted_paths(value: Any) -> list[str]:
 
 
 def _type_hints(algo: str) -> dict[str, Any]:
-    try:
-        return typing.get_type_hints(ALGORITHMS[algo].__init__)
+    try:  # SB3's GymEnv alias names "VecEnv" as a forward reference
+        return typing.get_type_hints(ALGORITHMS[algo].__init__, localns={"VecEnv": VecEnv})
     except (NameError, TypeError):  # unresolvable annotations: the ranges below still apply
         return {}
 

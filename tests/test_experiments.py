@@ -16,7 +16,7 @@ from humanaware_envs.registration import ENV_IDS
 
 from sb3_humanaware import HumanAwarePPO, __version__, cli, plots, zoo
 from sb3_humanaware.checkpoints import saved_steps
-from sb3_humanaware.configs import ALGORITHMS, CONFIG_DIR, ConfigError, load_entry, load_file
+from sb3_humanaware.configs import ALGORITHMS, CONFIG_DIR, ConfigError, load_entry, load_file, validate_entry
 from sb3_humanaware.evaluation import confidence_interval, mean_ci, summarise, summary_markdown
 from sb3_humanaware.runs import RunSpec, final_model, finished, latest_checkpoint, train_run
 from sb3_humanaware.sweep import grid
@@ -53,6 +53,14 @@ def test_bad_files_name_the_key_or_value(tmp_path):
         load_entry("ppo", ENV, path)
     with pytest.raises(ConfigError, match="unknown env id"):
         train_run(RunSpec("ppo", "humanaware/Feeding-v0"), tmp_path)
+
+
+@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
+def test_values_are_checked_against_the_constructor_types(algo):
+    entry = load_entry(algo, ENV)
+    for key, bad in (("batch_size", "abc"), ("batch_size", 0), ("gamma", "high"), ("batch_size", 2.5)):
+        with pytest.raises(ConfigError, match=f"bad value {bad!r} for {key}; allowed"):
+            validate_entry(algo, {**entry, key: bad})
 
 
 def test_mean_ci_uses_student_t():
@@ -187,8 +195,9 @@ def test_bad_values_get_one_line_and_the_corrected_command_then_works(tmp_path):
     script = Path(sys.executable).with_name("sb3-humanaware")
     failed = subprocess.run([str(script), "train", "--algo", "ppo", "--timesteps", "200", "--runs", runs, "--params", "n_steps:abc"],
                             capture_output=True, text=True, timeout=300)
-    assert failed.returncode == 1 and failed.stderr.count("\n") == 1 and "Traceback" not in failed.stderr
-    assert "bad value 'abc' for n_steps; allowed: an integer >= 1" in failed.stderr
+    lines = [line for line in failed.stderr.splitlines() if not line.startswith("pybullet build time")]  # pybullet's C print
+    assert failed.returncode == 1 and len(lines) == 1 and "Traceback" not in failed.stderr
+    assert "bad value 'abc' for n_steps; allowed: an integer >= 1" in lines[0]
     with pytest.raises(SystemExit, match="bad value -5 for n_steps; allowed: an integer >= 1"):
         cli.main(["train", "--algo", "ppo", "--timesteps", "200", "--runs", runs, "--params", "n_steps:-5"])
     assert not folder.exists()  # nothing written before the values were checked

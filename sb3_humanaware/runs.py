@@ -90,7 +90,7 @@ def finished(folder: Path) -> bool:
 
 
 def _trained_anything(folder: Path) -> bool:
-    return any(folder.glob("zoo/*/*/*.zip")) or any(folder.glob("zoo/*/*/checkpoints/*/"))
+    return any(folder.glob("zoo/*/*/*.zip")) or any(folder.glob(f"zoo/*/*/checkpoints/*/{checkpoints.MANIFEST}"))
 
 
 def read_spec(folder: str | Path) -> RunSpec:

@@ -14,7 +14,7 @@ from humanaware_envs.preferences import PREFERENCE_SETTINGS
 from sb3_humanaware import __version__
 from sb3_humanaware.checkpoints import TrainingInterrupted
 from sb3_humanaware.configs import ALGORITHMS, ConfigError, parse_pairs
-from sb3_humanaware.evaluation import summary_markdown
+from sb3_humanaware.evaluation import describe_protocol, summary_markdown
 from sb3_humanaware.files import write_atomically
 from sb3_humanaware.runs import RunSpec, evaluate_run, evaluation_name, load_run_model, read_spec, run_human, train_run
 
@@ -49,6 +49,10 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+_DETERMINISTIC_HELP = ("the robot's mean action, for every algorithm (default: sampled from the policy, as the paper; "
+                       "TD3 and MADDPG act without exploration noise either way)")
+
+
 def _spec(args: argparse.Namespace, seed: int) -> RunSpec:
     return RunSpec(algo=args.algo, env=args.env, setting=args.setting, seed=seed, timesteps=args.timesteps,
                    name=args.name, params=parse_pairs(args.params), config=args.config)
@@ -63,8 +67,8 @@ def _run(args: argparse.Namespace) -> None:
     from sb3_humanaware import plots
 
     folder = train_run(_spec(args, args.seed), args.runs, save_freq=args.save_freq, progress=not args.no_progress)
-    record = evaluate_run(folder, episodes=args.episodes)
-    print(f"\n{args.algo} on {args.env} ({args.setting}), {args.episodes} evaluation episodes with the co-trained person:\n")
+    record = evaluate_run(folder, episodes=args.episodes, deterministic=args.deterministic)
+    print(f"\n{args.algo} on {args.env} ({args.setting}), {describe_protocol(record['protocol'])}:\n")
     print(summary_markdown(record["summary"]))
     print(f"learning curves: {plots.learning_curves(folder, folder / 'curves.png')}")
     if args.algo == "humanaware_ppo" and parse_pairs(args.params).get("utility", True):
@@ -80,7 +84,7 @@ def _eval(args: argparse.Namespace) -> None:
                           deterministic=args.deterministic, name=name)
     table = summary_markdown(record["summary"])
     spec = read_spec(args.run)
-    print(f"{spec.label} on {spec.env} ({spec.setting}, seed {spec.seed}), {args.episodes} episodes, human={args.human}:\n")
+    print(f"{spec.label} on {spec.env} ({spec.setting}, seed {spec.seed}), {describe_protocol(record['protocol'])}:\n")
     print(table)
     print(f"written: {Path(args.run) / name}.json")
     if args.markdown:
@@ -92,7 +96,7 @@ def _eval(args: argparse.Namespace) -> None:
 def _table(args: argparse.Namespace) -> None:
     from sb3_humanaware.tables import collect, make_table
 
-    text = make_table(args.table, collect(args.runs))
+    text = make_table(args.table, collect(args.runs), strict=args.strict)
     print(text)
     if args.out:
         write_atomically(args.out, text)
@@ -139,6 +143,7 @@ def parser() -> argparse.ArgumentParser:
     run = command("run", help="train, evaluate and plot one run (the README's main job)")
     _run_arguments(run)
     run.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
+    run.add_argument("--deterministic", action="store_true", help=_DETERMINISTIC_HELP)
     run.set_defaults(handler=_run)
 
     evaluate = command("eval", help="evaluate a run's final model: the paper's columns, mean and 95%% CI")
@@ -146,7 +151,7 @@ def parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
     evaluate.add_argument("--human", default="co-trained", help="co-trained (saved with the run), scripted, still, frozen:<path>")
     evaluate.add_argument("--seed", type=int, default=1000, help="seed of the first episode (then +1, ...)")
-    evaluate.add_argument("--deterministic", action="store_true", help="mean robot actions (default: sampled, as the paper)")
+    evaluate.add_argument("--deterministic", action="store_true", help=_DETERMINISTIC_HELP)
     evaluate.add_argument("--replace", action="store_true",
                           help="replace the run's own eval.json (the one table reads); default: write "
                                "eval-<human>-<episodes>ep-seed<seed>.json beside it")
@@ -158,6 +163,9 @@ def parser() -> argparse.ArgumentParser:
     table.add_argument("--runs", default="runs", help="root folder of the runs")
     table.add_argument("--table", type=int, default=1, choices=range(1, 6), help="which table")
     table.add_argument("--out", help="write the Markdown here")
+    table.add_argument("--strict", action="store_true",
+                       help="refuse rows that lack a preference setting or hold different seeds per setting "
+                            "(default: mark them with !)")
     table.set_defaults(handler=_table)
 
     plot = command("plot", help="learning curves of the runs, or a run's preference-estimate trajectory")

@@ -72,7 +72,8 @@ def test_rate_intervals_stay_inside_zero_one():
     mean, low, high = confidence_interval([0.0, 1.0, 0.0], rate=True)  # Wilson score interval, 1 of 3
     assert mean == pytest.approx(1 / 3) and (low, high) == pytest.approx((0.0615, 0.7923), abs=1e-4)
     assert confidence_interval([1.0] * 4, rate=True)[2] == 1.0 and confidence_interval([0.0] * 4, rate=True)[1] == 0.0
-    assert 0.0 <= confidence_interval([0.05, 0.1, 0.0], rate=True)[1] <= confidence_interval([0.05, 0.1, 0.0], rate=True)[2] <= 1
+    with pytest.raises(ValueError, match="0 or 1"):
+        confidence_interval([0.05, 0.1, 0.0], rate=True)
     rows = [{"human_reward": r, "penalty_particle_hit": 0.0, "penalty_force_nontarget": 0.0, "penalty_high_forces": 0.0,
              "success": s, "penalty_velocity": 0.0, "penalty_particle_velocity": 0.0, "task_reward": 0.0}
             for r, s in ((1.0, 1.0), (2.0, 0.0), (3.0, 0.0))]

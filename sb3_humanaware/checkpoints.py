@@ -3,7 +3,8 @@
 :class:`RunCheckpoint` (added by :mod:`sb3_humanaware.zoo` in place of rl_zoo3's ``CheckpointCallback``) saves
 a checkpoint every ``save_freq`` steps at a rollout boundary, and when the process receives SIGINT (Ctrl-C)
 or SIGTERM: it then saves at the current step and stops training, and the zoo raises
-:class:`TrainingInterrupted` instead of saving a final model. A second Ctrl-C stops at once.
+:class:`TrainingInterrupted` instead of saving a final model (a signal at the budget's last step lets the run
+finish first). A second Ctrl-C stops at once.
 
 A checkpoint is one folder, written under a temporary name and renamed, so it appears whole or not at all
 (rl_zoo3's layout, so that ``-i <folder>/model.zip`` resumes it with its VecNormalize statistics)::
@@ -45,13 +46,17 @@ class CheckpointWarning(UserWarning):
 
 
 class TrainingInterrupted(Exception):
-    """Training stopped on a signal; ``checkpoint`` holds its state at ``steps`` (None: nothing was saved)."""
+    """Training stopped on a signal; ``checkpoint`` holds its state at ``steps`` (None: the signal came at the
+    budget's last step, so the run finished and saved its final model)."""
 
     def __init__(self, signum: int, steps: int, checkpoint: Path | None) -> None:
         self.signum, self.steps, self.checkpoint = signum, steps, checkpoint
         name = signal.Signals(signum).name
-        where = f"checkpoint saved in {checkpoint}" if checkpoint is not None else "no checkpoint saved"
-        super().__init__(f"stopped by {name} at {steps} steps; {where}; run the same command again to resume")
+        if checkpoint is None:
+            super().__init__(f"stopped by {name} at {steps} steps, with the budget reached: the final model is saved")
+        else:
+            super().__init__(f"stopped by {name} at {steps} steps; checkpoint saved in {checkpoint}; "
+                             "run the same command again to resume")
 
 
 class RunCheckpoint(BaseCallback):
@@ -90,8 +95,8 @@ class RunCheckpoint(BaseCallback):
             self.save()
 
     def _on_step(self) -> bool:
-        if self.signum is None:
-            return True
+        if self.signum is None or self.model.num_timesteps >= self.model._total_timesteps:
+            return True  # (at the budget's last step the run finishes and saves its final model instead)
         self.saved = self.save()
         return False
 

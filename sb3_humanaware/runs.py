@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -37,7 +36,7 @@ from sb3_humanaware.configs import ALGORITHMS, ZOO_KEYS, ConfigError, check_env_
 from sb3_humanaware.evaluation import (
     evaluate, evaluation_env, evaluation_protocol, model_human, results_record, rows_csv,
 )
-from sb3_humanaware.files import atomic_path, save_atomically, write_atomically
+from sb3_humanaware.files import save_atomically, write_atomically
 from sb3_humanaware.maddpg import MADDPG
 
 
@@ -137,25 +136,11 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
                  "-f", str(folder / "zoo"), "-tb", str(folder / "tb"), "--save-freq", str(save_freq), "--eval-freq", "-1"]
     steps = spec.timesteps
     if checkpoint is not None:
-        if checkpoint[1] >= spec.timesteps:  # stopped after its last step: the checkpoint is the final model
-            _finish_from(checkpoint[0], folder, env_name(spec.env))
-            return folder
-        steps = spec.timesteps - checkpoint[1]
+        steps = max(spec.timesteps - checkpoint[1], 1)  # (-n 0 would make the zoo train the file's n_timesteps)
         arguments += ["-i", str(checkpoint[0] / checkpoints.MODEL)]
     arguments += ["-n", str(steps)] + (["-P"] if progress else [])
     zoo.run(["train", *arguments])
     return folder
-
-
-def _finish_from(checkpoint: Path, folder: Path, name: str) -> None:
-    """Make a checkpoint that holds the whole budget the run's final model (the person and statistics too)."""
-    zoo_run = checkpoint.parent.parent
-    copies = [(checkpoint / checkpoints.MODEL, zoo_run / f"{name}.zip"), (checkpoint / checkpoints.HUMAN, folder / "human.zip"),
-              (checkpoint / name / "vecnormalize.pkl", zoo_run / name / "vecnormalize.pkl")]
-    for source, target in copies:
-        if source.is_file():
-            with atomic_path(target) as temporary:
-                shutil.copyfile(source, temporary)
 
 
 def _train_maddpg(spec: RunSpec, folder: Path, entry: dict[str, Any]) -> None:

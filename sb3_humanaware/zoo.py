@@ -124,8 +124,10 @@ class ResumingExperimentManager(ExperimentManager):
         finally:
             assert model.env is not None
             model.env.close()
-        if self.checkpoint is not None and self.checkpoint.saved is not None:
-            raise TrainingInterrupted(self.checkpoint.signum or 0, model.num_timesteps, self.checkpoint.saved)
+        if self.checkpoint is not None and self.checkpoint.signum is not None:
+            if self.checkpoint.saved is None:  # the signal came at the budget's last step: the run is finished
+                self.save_trained_model(model)
+            raise TrainingInterrupted(self.checkpoint.signum, model.num_timesteps, self.checkpoint.saved)
 
     def save_trained_model(self, model: BaseAlgorithm) -> None:
         print(f"Saving to {self.save_path}")

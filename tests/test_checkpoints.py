@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from fake_env import one_torch_thread  # noqa: F401
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_humanaware import HumanAwarePPO
@@ -128,3 +129,30 @@ def test_a_failed_checkpoint_leaves_no_folder(tmp_path):
             (temporary / "model.zip").write_bytes(b"partial")
             raise RuntimeError("disk full")
     assert list(tmp_path.iterdir()) == []
+
+
+class _SignalAt(BaseCallback):
+    """Sends this process a real signal at one step count."""
+
+    def __init__(self, steps: int, signum: int) -> None:
+        super().__init__()
+        self.steps, self.signum = steps, signum
+
+    def _on_step(self) -> bool:
+        if self.model.num_timesteps == self.steps:
+            os.kill(os.getpid(), self.signum)
+        return True
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_at_the_next_step_with_a_checkpoint_unless_it_is_the_last(tmp_path, signum):
+    model = _cartpole_ppo()
+    checkpoint = RunCheckpoint(tmp_path / "a", save_freq=0, verbose=0)
+    model.learn(96, callback=[_SignalAt(40, signum), checkpoint])
+    assert model.num_timesteps == 40 and checkpoint.saved == tmp_path / "a" / "40" and checkpoint.signum == signum
+    assert latest_checkpoint((tmp_path / "a").iterdir()) == (tmp_path / "a" / "40", 40)
+    assert signal.getsignal(signum) is not checkpoint._on_signal  # the previous handler is back
+    model = _cartpole_ppo()
+    last = RunCheckpoint(tmp_path / "b", save_freq=0, verbose=0)
+    model.learn(96, callback=[_SignalAt(96, signum), last])
+    assert model.num_timesteps == 96 and last.saved is None and last.signum == signum and not (tmp_path / "b").exists()

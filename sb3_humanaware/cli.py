@@ -79,7 +79,8 @@ def _run(args: argparse.Namespace) -> None:
 
 
 def _eval(args: argparse.Namespace) -> None:
-    name = "eval" if args.replace else evaluation_name(args.human, args.episodes, args.seed, args.deterministic)
+    own = args.replace or not (Path(args.run) / "eval.json").is_file()  # the first evaluation is the run's own
+    name = "eval" if own else evaluation_name(args.human, args.episodes, args.seed, args.deterministic)
     record = evaluate_run(args.run, episodes=args.episodes, human=args.human, seed=args.seed,
                           deterministic=args.deterministic, name=name)
     table = summary_markdown(record["summary"])
@@ -154,7 +155,7 @@ def parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--deterministic", action="store_true", help=_DETERMINISTIC_HELP)
     evaluate.add_argument("--replace", action="store_true",
                           help="replace the run's own eval.json (the one table reads); default: write "
-                               "eval-<human>-<episodes>ep-seed<seed>.json beside it")
+                               "eval-<human>-<episodes>ep-seed<seed>.json beside it (eval.json if there is none yet)")
     evaluate.add_argument("--csv", help="write the per-episode metrics here")
     evaluate.add_argument("--markdown", help="write the summary table here")
     evaluate.set_defaults(handler=_eval)

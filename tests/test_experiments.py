@@ -120,17 +120,19 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
               "--params", *TINY, "anticipation_interval:1", "utility_interval:1", "counterfactual_episodes:1"])
     ours = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
     assert (ours / "curves.png").is_file() and (ours / "weights.png").is_file()
-    for run in (folder, ours):
-        own = (run / "eval.json").read_text() if (run / "eval.json").is_file() else None
+    assert not (folder / "eval.json").exists()
+    cli.main(["eval", str(folder), "--episodes", "1"])  # a trained run's first evaluation is its own
+    assert len(json.loads((folder / "eval.json").read_text())["episodes"]) == 1
+    for run in (folder, ours):  # later ones go beside it
+        own = (run / "eval.json").read_text()
         cli.main(["eval", str(run), "--episodes", "2", "--csv", str(run / "x.csv"), "--markdown", str(run / "x.md")])
         beside = json.loads((run / "eval-co-trained-2ep-seed1000.json").read_text())
         assert len(beside["episodes"]) == 2 and set(beside["summary"]) >= {"human_reward", "success"}
         assert (run / "x.csv").read_text().count("\n") == 3
-        assert (run / "eval.json").read_text() == own if own is not None else not (run / "eval.json").exists()
-        if own is not None:
-            assert len(json.loads(own)["episodes"]) == 1  # the run's own evaluation is left alone
+        assert (run / "eval.json").read_text() == own and len(json.loads(own)["episodes"]) == 1
     cli.main(["eval", str(folder), "--episodes", "3", "--replace"])
     assert len(json.loads((folder / "eval.json").read_text())["episodes"]) == 3
+    cli.main(["eval", str(folder), "--episodes", "1", "--replace"])
     capsys.readouterr()
     with pytest.raises(SystemExit, match="cannot share a table: .*trained (600|400) steps.*trained (600|400) steps"):
         cli.main(["table", "--runs", runs, "--table", "1"])  # the two runs had different budgets

@@ -18,6 +18,7 @@ Everything ``predict()`` needs is in the policy (the extractor holds the predict
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -34,6 +35,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_humanaware.anticipation import PREDICTORS, AnticipationTraining, check_foresight, make_predictor
 from sb3_humanaware.callbacks import HUMAN_PPO_KWARGS, HUMAN_ROLLOUT_STEPS, EpisodeMetrics, HumanCoTraining, placeholder_env
+from sb3_humanaware.files import save_atomically
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.utility import (
     ALTERNATIVES,
@@ -323,9 +325,13 @@ class HumanAwarePPO(PPO):
 
     # ----------------------------------------------------------------- persistence
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        """SB3's save; a file path is written atomically (a temporary file, then renamed)."""
         if self.human_learner is not None:
             self.human_timesteps = self.human_learner.num_timesteps
-        super().save(path, exclude, include)
+        if isinstance(path, (str, Path)):
+            save_atomically(lambda temporary: super(HumanAwarePPO, self).save(temporary, exclude, include), path)
+        else:
+            super().save(path, exclude, include)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "anticipation_model", "anticipation_optimizer", "utility", "human_learner"]

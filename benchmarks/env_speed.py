@@ -2,14 +2,20 @@
 
 ``python benchmarks/env_speed.py --episodes 5`` measures every task with Sawyer,
 every robot on Feeding, and SubprocVecEnv with 2 workers; it prints a Markdown
-table with the reference simulator's numbers beside ours. The physics ceiling is
-the rate the env would reach if everything but PyBullet's ``stepSimulation``
-(5 calls per env step) took no time: no Python-side speed-up can pass it.
+table with the reference simulator's numbers beside ours. Each row gives wall time
+and CPU time (``time.process_time`` of this process: on a shared, loaded machine
+wall time swings with the load, CPU time much less): env steps per wall-second,
+env steps per CPU-second, CPU milliseconds per step and per reset. The physics
+ceiling is the rate the env would reach if everything but PyBullet's
+``stepSimulation`` (5 calls per env step) took no CPU time: no Python-side speed-up
+can pass it.
 """
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import pybullet
@@ -18,20 +24,40 @@ from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import humanaware_envs  # noqa: F401
 
-# Assistive Gym 1.0, stock PyBullet, same machine kind, episodes incl. reset (steps/s)
+# Assistive Gym 1.0 on stock PyBullet, env steps per CPU-second incl. reset, measured side by side
+# with ours on the same machine (issue 11). No CPU-time figures for the other robots.
 REFERENCE = {
-    "humanaware/FeedingSawyer-v0": 93,
-    "humanaware/DrinkingSawyer-v0": 20,
-    "humanaware/BedBathingSawyer-v0": 60,
-    "humanaware/FeedingPR2-v0": 59,
-    "humanaware/FeedingBaxter-v0": 53,
-    "humanaware/FeedingJaco-v0": 107,
+    "humanaware/FeedingSawyer-v0": 95.8,
+    "humanaware/DrinkingSawyer-v0": 44.9,
+    "humanaware/BedBathingSawyer-v0": 62.9,
+    "humanaware/FeedingPR2-v0": None,
+    "humanaware/FeedingBaxter-v0": None,
+    "humanaware/FeedingJaco-v0": None,
     "humanaware/FeedingPanda-v0": None,
 }
 
 
+@dataclass
+class Speed:
+    """One env's measurement over full episodes, resets included."""
+
+    steps: int
+    wall: float  # seconds
+    cpu: float  # CPU seconds of this process
+    reset_cpu: float  # CPU seconds inside reset
+    physics_cpu: float  # CPU seconds inside stepSimulation
+    resets: int
+
+    def row(self, env_id: str, reference: float | None) -> str:
+        per_cpu = self.steps / self.cpu
+        ratio = f"{per_cpu / reference:.2f}×" if reference else "–"
+        return (f"| {env_id} | {self.steps / self.wall:.0f} | {per_cpu:.1f} | {1e3 * self.cpu / self.steps:.2f} | "
+                f"{1e3 * self.reset_cpu / self.resets:.0f} | {reference or '–'} | {ratio} | "
+                f"{self.steps / self.physics_cpu:.0f} |")
+
+
 class PhysicsClock:
-    """Seconds spent inside ``pybullet.stepSimulation`` (the engine's own work), by wrapping it in this process."""
+    """CPU seconds spent inside ``pybullet.stepSimulation`` (the engine's own work), by wrapping it in this process."""
 
     def __init__(self) -> None:
         self.seconds = 0.0
@@ -39,11 +65,11 @@ class PhysicsClock:
 
     def __enter__(self) -> "PhysicsClock":
         def timed(*args, **kwargs):
-            start = time.perf_counter()
+            start = time.process_time()
             try:
                 return self._step(*args, **kwargs)
             finally:
-                self.seconds += time.perf_counter() - start
+                self.seconds += time.process_time() - start
 
         pybullet.stepSimulation = timed
         return self
@@ -52,28 +78,31 @@ class PhysicsClock:
         pybullet.stepSimulation = self._step
 
 
-def single_process(env_id: str, episodes: int, seed: int = 0) -> tuple[float, float]:
-    """Steps per second, and the ceiling: steps per second of ``stepSimulation`` time alone."""
-    env = gym.make(env_id)
+def single_process(env_id: str, episodes: int, seed: int = 0, **env_kwargs: Any) -> Speed:
+    """Full random-action episodes of one env, resets included."""
+    env = gym.make(env_id, **env_kwargs)
     env.action_space.seed(seed)
     env.reset(seed=seed)  # construction is not part of the measurement
-    steps = 0
+    steps, reset_cpu = 0, 0.0
     with PhysicsClock() as physics:
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for episode in range(episodes):
+            reset_start = time.process_time()
             env.reset(seed=seed + episode)
+            reset_cpu += time.process_time() - reset_start
             done = False
             while not done:
                 _, _, terminated, truncated, _ = env.step(env.action_space.sample())
                 steps += 1
                 done = terminated or truncated
-        elapsed = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     env.close()
-    return steps / elapsed, steps / physics.seconds
+    return Speed(steps, wall, cpu, reset_cpu, physics.seconds, episodes)
 
 
 def subprocess_workers(env_id: str, episodes: int, n_envs: int = 2) -> float:
-    """SB3 needs a flat action space; the two-agent Dict action is sampled per worker here."""
+    """Total env steps per wall-second of ``n_envs`` SubprocVecEnv workers (the workers' CPU is not this
+    process's). SB3 needs a flat action space; the two-agent Dict action is sampled per worker here."""
     vec = make_vec_env(env_id, n_envs=n_envs, seed=0, vec_env_cls=SubprocVecEnv)
     vec.reset()
     space = vec.action_space
@@ -93,16 +122,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=5)
     args = parser.parse_args()
-    print("| env | ours (steps/s) | reference (steps/s) | speed-up | physics ceiling (steps/s) | ceiling / reference |")
-    print("|---|---|---|---|---|---|")
+    print("| env | steps per wall-s | steps per CPU-s | CPU ms per step | CPU ms per reset | "
+          "reference (steps per CPU-s) | ours / reference (CPU) | physics ceiling (steps per CPU-s) |")
+    print("|---|---|---|---|---|---|---|---|")
     for env_id, ref in REFERENCE.items():
-        ours, ceiling = single_process(env_id, args.episodes)
-        ratio = f"{ours / ref:.1f}×" if ref else "–"
-        ceiling_ratio = f"{ceiling / ref:.1f}×" if ref else "–"
-        print(f"| {env_id} | {ours:.0f} | {ref or '–'} | {ratio} | {ceiling:.0f} | {ceiling_ratio} |", flush=True)
+        print(single_process(env_id, args.episodes).row(env_id, ref), flush=True)
     sub = subprocess_workers("humanaware/FeedingSawyer-v0", args.episodes)
-    print(f"| humanaware/FeedingSawyer-v0, SubprocVecEnv ×2 | {sub:.0f} | – | "
-          f"{sub / REFERENCE['humanaware/FeedingSawyer-v0']:.1f}× | – | – |")
+    print(f"| humanaware/FeedingSawyer-v0, SubprocVecEnv ×2 | {sub:.0f} | – | – | – | – | – | – |")
 
 
 if __name__ == "__main__":

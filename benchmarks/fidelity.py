@@ -48,6 +48,12 @@ def _residual_threshold(value: float) -> Setup:
     return setup
 
 
+def _single_substep(env: AssistiveEnv) -> None:
+    """One solver pass per 0.02 s stepSimulation instead of 4, with the motor gain ×4 (same joint speed)."""
+    p.setPhysicsEngineParameter(numSubSteps=0, physicsClientId=env.client)
+    env.motor_gain = type(env).motor_gain * max(type(env).solver_substeps, 1)
+
+
 @dataclass(frozen=True)
 class Version:
     """One side of a comparison: env kwargs and a setup applied to the unwrapped env after construction."""
@@ -72,6 +78,12 @@ LEVERS: dict[str, Lever] = {
         ("humanaware/FeedingSawyer-v0", "humanaware/DrinkingJaco-v0", "humanaware/BedBathingSawyer-v0"),
         Version(setup=_residual_threshold(PYBULLET_RESIDUAL_THRESHOLD)),
         Version(setup=_residual_threshold(1e-4)),
+    ),
+    "drinking_single_substep": Lever(
+        "Drinking: PyBullet numSubSteps 4 -> 0 (one 0.02 s solve per stepSimulation), motor gain 0.005 -> 0.02",
+        ("humanaware/DrinkingJaco-v0", "humanaware/DrinkingPanda-v0"),
+        Version(),
+        Version(setup=_single_substep),
     ),
 }
 
@@ -141,15 +153,18 @@ def _sem(x: np.ndarray) -> float:
 
 def table(result: dict[str, Any]) -> tuple[str, bool]:
     """Markdown table of one comparison and whether every row passes."""
-    lines = ["| metric (episode sum) | baseline | candidate | Δ (paired) | gate |", "|---|---|---|---|---|"]
+    lines = ["| metric (episode sum) | baseline | candidate | Δ (paired) | abs(Δ) / s.e.m. | abs(Δ) / abs(mean) | gate |",
+             "|---|---|---|---|---|---|---|"]
     all_pass = True
     base, cand = result["rows"]["baseline"], result["rows"]["candidate"]
     for key in base:
         b, c = np.asarray(base[key]), np.asarray(cand[key])
         mean, sem, passes = gate(b, c)
         all_pass &= passes
+        z = abs(mean) / sem if sem > 0 else (0.0 if mean == 0 else np.inf)
+        share = abs(mean) / abs(b.mean()) if b.mean() != 0 else (0.0 if mean == 0 else np.inf)
         lines.append(f"| {key} | {b.mean():.3f} ± {_sem(b):.3f} | {c.mean():.3f} ± {_sem(c):.3f} | "
-                     f"{mean:+.3f} ± {sem:.3f} | {'pass' if passes else '**fail**'} |")
+                     f"{mean:+.3f} ± {sem:.3f} | {z:.2f} | {share:.1%} | {'pass' if passes else '**fail**'} |")
     speed = result["steps_per_cpu_second"]
     lines.append("")
     lines.append(f"Env steps per CPU-second incl. reset: baseline {speed['baseline']:.1f}, candidate "

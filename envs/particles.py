@@ -84,11 +84,14 @@ class Particles:
         return np.array([p.getBasePositionAndOrientation(int(self.ids[i]), physicsClientId=c)[0] for i in indices])
 
     def update(self, mouth: np.ndarray, tool: int, human: int,
-               inside_tool: Callable[[np.ndarray], np.ndarray]) -> ParticleEvents:
+               inside_tool: Callable[[np.ndarray], np.ndarray], tool_core: np.ndarray) -> ParticleEvents:
         """Score this step: mouth entries, spills and hits (Assistive Gym's rules).
 
         :param inside_tool: predicate on (n, 3) positions; particles inside the tool
             (Drinking's cup) are skipped by the mouth and spill checks.
+        :param tool_core: world position of a point inside the tool's solid. A particle whose centre
+            is closer to it than ``SPILL_DISTANCE`` has tool surface within that distance, so it has
+            not spilled and needs no ``getClosestPoints`` query (the same verdict, cheaper).
         """
         c = self.world.client
         events = ParticleEvents()
@@ -103,6 +106,7 @@ class Particles:
             pos = self.positions(live_idx)
             check = ~inside_tool(pos)
             near_mouth = np.linalg.norm(pos - mouth, axis=1) < MOUTH_RADIUS
+            near_tool = np.linalg.norm(pos - tool_core, axis=1) < SPILL_DISTANCE
             for k, i in enumerate(live_idx):
                 if not check[k]:
                     continue
@@ -110,7 +114,7 @@ class Particles:
                 if near_mouth[k]:
                     eaten[i] = True
                     events.mouth_speed += float(np.linalg.norm(p.getBaseVelocity(body, physicsClientId=c)[0]))
-                elif not p.getClosestPoints(body, tool, SPILL_DISTANCE, physicsClientId=c):
+                elif not near_tool[k] and not p.getClosestPoints(body, tool, SPILL_DISTANCE, physicsClientId=c):
                     spilled[i] = True
         events.entered_mouth = int(eaten.sum())
         events.spilled = int(spilled.sum())

@@ -484,6 +484,8 @@ class Human:
         self.all_upper = self.base_upper.copy()
         self.lower = self.all_lower[self.controllable]
         self.upper = self.all_upper[self.controllable]
+        self._joint_list = self.controllable.tolist()
+        self._limit_list = list(zip(self.lower.tolist(), self.upper.tolist()))
 
     def set_limit_scale(self, s: float) -> None:
         """Multiply the arm, neck and head limits (of all joints) by ``s``; legs and waist stay."""
@@ -495,6 +497,7 @@ class Human:
         self.all_upper = self.base_upper * factor
         self.lower = self.all_lower[self.controllable]
         self.upper = self.all_upper[self.controllable]
+        self._limit_list = list(zip(self.lower.tolist(), self.upper.tolist()))
 
     def set_pose(self, angles: Mapping[int, float] | np.ndarray) -> None:
         """Reset joints (zero velocity), clamped to the current limits.
@@ -533,11 +536,19 @@ class Human:
         Call after every sub-step (the stock engine has no multibody joint limits).
         :return: the controllable joint angles after clamping.
         """
-        q = self.joint_angles()
-        clamped = np.clip(q, self.lower, self.upper)
-        for i in np.flatnonzero(clamped != q):
-            p.resetJointState(self.body, int(self.controllable[i]), clamped[i], 0.0, physicsClientId=self.client)
-        return clamped
+        # plain Python on purpose: this runs after every sub-step, where NumPy's per-call cost on
+        # 4-10 values would dominate
+        if not self._joint_list:  # e.g. a fully static person (robot-only variants)
+            return np.zeros(0)
+        states = p.getJointStates(self.body, self._joint_list, physicsClientId=self.client)
+        clamped = []
+        for joint, state, (lower, upper) in zip(self._joint_list, states, self._limit_list):
+            q = state[0]
+            a = min(max(q, lower), upper)
+            if a != q:
+                p.resetJointState(self.body, joint, a, 0.0, physicsClientId=self.client)
+            clamped.append(a)
+        return np.array(clamped)
 
     def link_pose(self, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World position and quaternion (x, y, z, w) of a link frame (``BASE`` = -1 for the chest)."""

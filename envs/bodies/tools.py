@@ -18,7 +18,7 @@ import numpy as np
 import pybullet as p
 
 __all__ = ["TOOL_CANONICAL", "UPSTREAM_TO_BODY", "CUP_BOTTOM", "CUP_TOP", "CUP_INNER_RADIUS",
-           "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK", "spoon", "cup", "wiper"]
+           "TOOL_CORE", "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK", "spoon", "cup", "wiper"]
 
 TOOL_CANONICAL: dict[str, str] = {
     "spoon": "bowl centred on the body origin, plate top at z +0.0015, opening towards body +z, "
@@ -41,6 +41,8 @@ UPSTREAM_TO_BODY: dict[str, tuple[float, float, float, float]] = {
 CUP_BOTTOM = (0.0, 0.0, -0.01)
 CUP_TOP = (0.0, 0.0, 0.115)
 CUP_INNER_RADIUS = 0.045
+#: a point inside each tool's solid, body frame (the spoon's plate centre, the cup's bottom disc centre)
+TOOL_CORE = {"spoon": (0.0, 0.0, -0.0035), "cup": (0.0, 0.0, -0.012)}
 SPOON_BOWL_HALF = (0.016, 0.025)  # half width (x) and half length (y) of the spoon's plate
 WIPER_CLOTH_LINK = 1
 

@@ -39,6 +39,7 @@ class MouthDeliveryEnv(AssistiveEnv):
     mouth_reward: ClassVar[float]
     spill_penalty: ClassVar[float]
     success_count: ClassVar[int]
+    tool_name: ClassVar[str]  # a key of tools.TOOL_CORE
 
     # ---------------------------------------------------------------- scene
     def _human_base_pose(self, gender: str):
@@ -84,7 +85,9 @@ class MouthDeliveryEnv(AssistiveEnv):
 
     def _task_step(self) -> StepTerms:
         mouth = self._mouth
-        events = self.particles.update(mouth, self.tool, self.human.body, self._inside_tool)
+        core = p.multiplyTransforms(self.tool_position, self.tool_orientation, tools.TOOL_CORE[self.tool_name],
+                                    (0, 0, 0, 1))[0]
+        events = self.particles.update(mouth, self.tool, self.human.body, self._inside_tool, np.asarray(core))
         distance = float(np.linalg.norm(mouth - self.delivery_point()))
         reward = -distance + self.mouth_reward * events.entered_mouth - self.spill_penalty * events.spilled
         reward += self._extra_reward()
@@ -137,6 +140,7 @@ class FeedingEnv(MouthDeliveryEnv):
     spill_penalty = 5.0
     success_count = 6
     tool_reach = SPOON_REACH
+    tool_name = "spoon"
     bowl_position = furniture.BOWL_POS
 
     def _build_furniture(self) -> list[int]:
@@ -171,6 +175,7 @@ class DrinkingEnv(MouthDeliveryEnv):
     success_count = 48
     tilt_weight = 0.1
     tool_reach = CUP_REACH
+    tool_name = "cup"
 
     def _build_tool(self) -> int:
         return tools.cup(self.client)

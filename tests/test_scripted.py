@@ -1,10 +1,16 @@
-"""The tasks are solvable: a scripted IK robot feeds the person for most seeds."""
+"""The tasks are solvable by scripted IK robots; their episodes are seeded-deterministic; the fidelity gate."""
 from __future__ import annotations
 
+import importlib.util
+import sys
+from pathlib import Path
+
 import gymnasium as gym
+import numpy as np
 import pytest
 
-from humanaware_envs.scripted import run_episode
+from humanaware_envs.registration import EPISODE_STEPS
+from humanaware_envs.scripted import run_episode, scripted_robot
 
 
 @pytest.mark.parametrize("robot", ["Sawyer", "Jaco"])
@@ -14,3 +20,51 @@ def test_scripted_robot_succeeds_at_feeding_for_most_seeds(robot):
     env.close()
     successes = sum(r["success"] for r in results)
     assert successes >= 4, [r["progress"] for r in results]
+
+
+def _scripted_trace(env, seed: int) -> np.ndarray:
+    """Observations, rewards and progress of one full scripted episode (no early end)."""
+    base = env.unwrapped
+    obs, _ = base.reset(seed=seed)
+    robot = scripted_robot(base)
+    rows = []
+    for _ in range(EPISODE_STEPS):
+        obs, reward, _, _, info = base.step(robot())
+        rows.append(np.concatenate([obs["robot"], obs["human"], [reward, info["human_reward"], info["task_progress"]]]))
+    return np.array(rows)
+
+
+def test_drinking_pour_is_seeded_deterministic():
+    """The scripted pour (water leaving the cup: mouth, spills) repeats exactly on a used env."""
+    fresh = gym.make("humanaware/DrinkingJaco-v0", impairment="none")
+    used = gym.make("humanaware/DrinkingJaco-v0", impairment="none")
+    used.reset(seed=5)
+    for _ in range(20):  # some history: water moving in the cup
+        used.step(used.action_space.sample())
+    a, b = _scripted_trace(fresh, 1), _scripted_trace(used, 1)
+    particles = used.unwrapped.particles
+    spilled = particles.count - particles.in_mouth - particles.live.sum()
+    fresh.close()
+    used.close()
+    np.testing.assert_array_equal(a, b)
+    assert a[-1, -1] > 0 and spilled > 0, "seed 1 should put water in the mouth and spill some"
+
+
+def test_scripted_wiper_clears_targets():
+    env = gym.make("humanaware/BedBathingSawyer-v0", impairment="none")
+    totals = run_episode(env, seed=0)
+    env.close()
+    assert totals["progress"] > 0
+
+
+def test_fidelity_gate_rule(monkeypatch):
+    """|Δ| must stay within 2 s.e.m. of the paired differences and within 5 % of the baseline mean."""
+    spec = importlib.util.spec_from_file_location("fidelity", Path(__file__).parents[1] / "benchmarks" / "fidelity.py")
+    fidelity = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "fidelity", fidelity)  # dataclasses look their module up
+    spec.loader.exec_module(fidelity)
+    base = np.array([100.0, 102.0, 98.0, 101.0])
+    assert fidelity.gate(base, base)[2]  # identical
+    assert fidelity.gate(base, base + np.array([1.0, -1.0, 0.5, -0.5]))[2]  # noise, under 5 %
+    assert not fidelity.gate(base, base + np.array([3.0, 2.9, 3.1, 3.0]))[2]  # consistent shift: > 2 s.e.m.
+    assert not fidelity.gate(base, base + np.array([40.0, -20.0, 30.0, -10.0]))[2]  # within noise, but > 5 %

@@ -10,8 +10,8 @@ its s.e.m., and the verdict of the adoption rule:
     a lever passes only if, for every row, |Δ| ≤ 2 · s.e.m.(Δ) and |Δ| ≤ 5 % · |baseline mean|
     (a row where both versions agree on every seed, Δ = 0 exactly, passes).
 
-Episodes have a fixed length of 200 steps whatever happens (no early end at success), so
-the sums are comparable with full-episode statistics. Below each table: env steps per CPU-second
+Episodes have a fixed length of 200 steps whatever happens (``terminate_on_success=False``:
+no early end at success), so the sums are comparable with full-episode statistics. Below each table: env steps per CPU-second
 (``time.process_time``, env ``reset`` and ``step`` only, resets included) of both versions,
 measured interleaved.
 """
@@ -114,7 +114,7 @@ def run_fixed_episode(env: AssistiveEnv, seed: int) -> tuple[dict[str, float], f
 
 
 def _make(env_id: str, version: Version, impairment: str) -> AssistiveEnv:
-    env = gym.make(env_id, impairment=impairment, **version.kwargs).unwrapped
+    env = gym.make(env_id, impairment=impairment, terminate_on_success=False, **version.kwargs).unwrapped
     version.setup(env)
     return env
 

@@ -36,8 +36,8 @@ def _scripted_trace(env, seed: int) -> np.ndarray:
 
 def test_drinking_pour_is_seeded_deterministic():
     """The scripted pour (water leaving the cup: mouth, spills) repeats exactly on a used env."""
-    fresh = gym.make("humanaware/DrinkingJaco-v0", impairment="none")
-    used = gym.make("humanaware/DrinkingJaco-v0", impairment="none")
+    fresh = gym.make("humanaware/DrinkingJaco-v0", impairment="none", terminate_on_success=False)
+    used = gym.make("humanaware/DrinkingJaco-v0", impairment="none", terminate_on_success=False)
     used.reset(seed=5)
     for _ in range(20):  # some history: water moving in the cup
         used.step(used.action_space.sample())
@@ -68,3 +68,43 @@ def test_fidelity_gate_rule(monkeypatch):
     assert fidelity.gate(base, base + np.array([1.0, -1.0, 0.5, -0.5]))[2]  # noise, under 5 %
     assert not fidelity.gate(base, base + np.array([3.0, 2.9, 3.1, 3.0]))[2]  # consistent shift: > 2 s.e.m.
     assert not fidelity.gate(base, base + np.array([40.0, -20.0, 30.0, -10.0]))[2]  # within noise, but > 5 %
+
+
+def _scripted_episode(env, seed: int) -> tuple[int, int | None, bool, bool, dict]:
+    """Steps taken, the first step with success, and the last step's flags and info."""
+    from humanaware_envs.scripted import ScriptedFeeder
+
+    env.reset(seed=seed)
+    feeder, steps, first_success = ScriptedFeeder(env.unwrapped), 0, None
+    while True:
+        _, _, terminated, truncated, info = env.step(feeder())
+        steps += 1
+        if info["success"] and first_success is None:
+            first_success = steps
+        if terminated or truncated:
+            return steps, first_success, terminated, truncated, info
+
+
+def test_success_ends_the_episode_as_the_paper_does():
+    """Default protocol: the scripted feeder's success is ``terminated`` at that very step, not a timeout."""
+    env = gym.make("humanaware/FeedingSawyer-v0", impairment="none")
+    steps, first_success, terminated, truncated, info = _scripted_episode(env, seed=1)
+    env.close()
+    assert terminated and not truncated and info["success"]
+    assert steps == first_success < 200
+
+
+def test_terminate_on_success_false_runs_to_the_time_limit():
+    """The same seed without termination: success comes at the same step, the episode runs on to 200 steps."""
+    ending = gym.make("humanaware/FeedingSawyer-v0", impairment="none")
+    running = gym.make("humanaware/FeedingSawyer-v0", impairment="none", terminate_on_success=False)
+    short, long = _scripted_episode(ending, seed=1), _scripted_episode(running, seed=1)
+    ending.close()
+    running.close()
+    assert long[0] == 200 and long[3] and not long[2]
+    assert long[1] == short[1] == short[0]
+
+
+def test_terminate_on_success_must_be_a_bool():
+    with pytest.raises(ValueError, match="terminate_on_success must be True or False"):
+        gym.make("humanaware/FeedingSawyer-v0", terminate_on_success="yes")

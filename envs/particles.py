@@ -38,10 +38,12 @@ class Particles:
     :param per_axis: lattice size along x, y, z (8 food = 2x2x2, 64 water = 4x4x4).
     :param lattice_origin: world offset of lattice point (0, 0, 0) from the tool position.
     :param spacing: lattice spacing in metres.
+    :param maximal_coordinates: rigid "maximal coordinate" bodies instead of multibodies (faster to
+        solve, but not seeded-deterministic with our tools; for benchmarks/drinking_cup.py).
     """
 
     def __init__(self, world: PhysicsWorld, per_axis: int, lattice_origin: tuple[float, float, float],
-                 spacing: float = 0.01) -> None:
+                 spacing: float = 0.01, maximal_coordinates: bool = False) -> None:
         self.world = world
         grid = np.stack(np.meshgrid(*[np.arange(per_axis)] * 3, indexing="ij"), -1).reshape(-1, 3)
         self.offsets = grid * spacing + np.asarray(lattice_origin)
@@ -49,10 +51,11 @@ class Particles:
         c = world.client
         shape = p.createCollisionShape(p.GEOM_SPHERE, radius=PARTICLE_RADIUS, physicsClientId=c)
         parked = self._park_positions(np.arange(self.count))
-        # (rigid "maximal coordinate" bodies would solve faster, but their contacts with the
-        # multibody tool depend on earlier episodes, which breaks seeded determinism)
+        # (rigid "maximal coordinate" bodies solve faster, but their contacts with the
+        # tool depend on earlier episodes, which breaks seeded determinism)
         ids = p.createMultiBody(
-            PARTICLE_MASS, shape, -1, basePosition=[0, 0, 0], batchPositions=parked.tolist(), physicsClientId=c,
+            PARTICLE_MASS, shape, -1, basePosition=[0, 0, 0], batchPositions=parked.tolist(),
+            useMaximalCoordinates=maximal_coordinates, physicsClientId=c,
         )
         self.ids = np.atleast_1d(np.asarray(ids, dtype=int))
         self.live = np.zeros(self.count, dtype=bool)

@@ -18,7 +18,7 @@ import numpy as np
 import pybullet as p
 
 __all__ = ["TOOL_CANONICAL", "UPSTREAM_TO_BODY", "CUP_BOTTOM", "CUP_TOP", "CUP_INNER_RADIUS",
-           "TOOL_CORE", "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK", "spoon", "cup", "wiper"]
+           "TOOL_CORE", "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK", "spoon", "cup", "cup_parts", "wiper"]
 
 TOOL_CANONICAL: dict[str, str] = {
     "spoon": "bowl centred on the body origin, plate top at z +0.0015, opening towards body +z, "
@@ -47,6 +47,7 @@ SPOON_BOWL_HALF = (0.016, 0.025)  # half width (x) and half length (y) of the sp
 WIPER_CLOTH_LINK = 1
 
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
+CUP_COLOR = (0.6, 0.8, 1.0, 0.75)
 MAX_PARTS = 16  # PyBullet's compound-shape arrays crash (segfault) beyond 16 children
 
 
@@ -105,9 +106,9 @@ def spoon(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[flo
     return _boxes_body(client, 1.0, boxes, (0.75, 0.75, 0.8, 1.0), pos, orn)
 
 
-def cup(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float] = _IDENTITY,
-        n_walls: int = 14) -> int:
-    """Cup: a bottom disc and a ring of ``n_walls`` (at most 15) thin boxes, inner radius 0.045, 1 kg."""
+def cup_parts(n_walls: int = 14) -> tuple[list[tuple], list[tuple]]:
+    """The cup's primitives: ``n_walls`` wall boxes (half extents, pos, orn) and the bottom
+    cylinder (radius, length, pos), in the body frame."""
     thick = 0.004
     bottom_z, top_z = CUP_BOTTOM[2], CUP_TOP[2]
     z0 = bottom_z - thick  # underside of the bottom disc
@@ -120,7 +121,14 @@ def cup(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float
         boxes.append(((thick / 2, half_side, half_h), (apothem * np.cos(a), apothem * np.sin(a), z0 + half_h),
                       tuple(p.getQuaternionFromEuler((0.0, 0.0, a)))))
     bottom = [(CUP_INNER_RADIUS + thick, thick, (0.0, 0.0, bottom_z - thick / 2))]
-    return _boxes_body(client, 1.0, boxes, (0.6, 0.8, 1.0, 0.75), pos, orn, cylinders=bottom)
+    return boxes, bottom
+
+
+def cup(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float] = _IDENTITY,
+        n_walls: int = 14) -> int:
+    """Cup: a bottom disc and a ring of ``n_walls`` (at most 15) thin boxes, inner radius 0.045, 1 kg."""
+    boxes, bottom = cup_parts(n_walls)
+    return _boxes_body(client, 1.0, boxes, CUP_COLOR, pos, orn, cylinders=bottom)
 
 
 def wiper(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float] = _IDENTITY) -> int:

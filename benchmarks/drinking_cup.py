@@ -1,0 +1,148 @@
+"""Where Drinking's physics time goes: cup and water variants, CPU time and seeded determinism.
+
+``python benchmarks/drinking_cup.py --episodes 2`` builds Drinking (Jaco, the scripted drinker
+pours) in several variants, runs the same seeds in each, interleaved in one process, and prints
+CPU milliseconds per ``stepSimulation`` call, env steps per CPU-second incl. reset, and whether
+the variant is seeded-deterministic (same seed, same trajectory on a fresh env and on one
+with other episodes behind it; max abs difference of observations and rewards):
+
+- ``today``: the shipped cup, a base plus one fixed link per primitive (14 walls, bottom);
+- ``walls8``: the same with 8 walls;
+- ``compound``: all 15 primitives in one compound shape on the base (no links);
+- ``compound rigid``: that compound cup as a rigid (maximal-coordinate) body;
+- ``compound rigid, rigid water``: and the 64 particles rigid bodies too;
+- ``no water``: today's cup with a single particle (the scene's cost without water).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any, Callable
+
+import numpy as np
+import pybullet as p
+
+import humanaware_envs  # noqa: F401
+from humanaware_envs.bodies import tools
+from humanaware_envs.particles import Particles
+from humanaware_envs.registration import EPISODE_STEPS
+from humanaware_envs.scripted import ScriptedDrinker
+from humanaware_envs.tasks.delivery import DrinkingEnv
+
+
+def compound_cup(client: int, rigid: bool) -> int:
+    """Today's cup primitives as one compound shape on a single body."""
+    boxes, bottom = tools.cup_parts()
+    if len(boxes) + len(bottom) > tools.MAX_PARTS:  # PyBullet's compound arrays crash beyond that
+        raise ValueError(f"a compound cup can have at most {tools.MAX_PARTS} parts")
+    col = p.createCollisionShapeArray(
+        [p.GEOM_BOX] * len(boxes) + [p.GEOM_CYLINDER] * len(bottom),
+        radii=[0.0] * len(boxes) + [c[0] for c in bottom],
+        halfExtents=[b[0] for b in boxes] + [(0.0, 0.0, 0.0)] * len(bottom),
+        lengths=[0.0] * len(boxes) + [c[1] for c in bottom],
+        collisionFramePositions=[b[1] for b in boxes] + [c[2] for c in bottom],
+        collisionFrameOrientations=[b[2] for b in boxes] + [(0.0, 0.0, 0.0, 1.0)] * len(bottom),
+        physicsClientId=client)
+    return p.createMultiBody(1.0, col, -1, useMaximalCoordinates=rigid, physicsClientId=client)
+
+
+def variant(build_tool: Callable[[int], int] | None = None, rigid_water: bool = False,
+            per_axis: int | None = None) -> type[DrinkingEnv]:
+    """A DrinkingEnv subclass with another tool builder or particle set."""
+    class Variant(DrinkingEnv):
+        particles_per_axis = per_axis or DrinkingEnv.particles_per_axis
+
+        def _build_tool(self) -> int:
+            return build_tool(self.client) if build_tool else super()._build_tool()
+
+        def _build_task_objects(self) -> None:
+            self.particles = Particles(self.world, self.particles_per_axis, self.lattice_origin,
+                                       maximal_coordinates=rigid_water)
+    return Variant
+
+
+VARIANTS: dict[str, type[DrinkingEnv]] = {
+    "today": DrinkingEnv,
+    "walls8": variant(lambda c: tools.cup(c, n_walls=8)),
+    "compound": variant(lambda c: compound_cup(c, rigid=False)),
+    "compound rigid": variant(lambda c: compound_cup(c, rigid=True)),
+    "compound rigid, rigid water": variant(lambda c: compound_cup(c, rigid=True), rigid_water=True),
+    "no water": variant(per_axis=1),
+}
+
+
+class PhysicsClock:
+    """CPU seconds and calls of ``pybullet.stepSimulation``, charged to whichever variant is running."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+        self.current = ""
+        self._step = p.stepSimulation
+
+    def __enter__(self) -> "PhysicsClock":
+        def timed(*args: Any, **kwargs: Any):
+            start = time.process_time()
+            try:
+                return self._step(*args, **kwargs)
+            finally:
+                self.seconds[self.current] = self.seconds.get(self.current, 0.0) + time.process_time() - start
+                self.calls[self.current] = self.calls.get(self.current, 0) + 1
+
+        p.stepSimulation = timed
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        p.stepSimulation = self._step
+
+
+def _make(cls: type[DrinkingEnv]) -> DrinkingEnv:
+    return cls(robot="jaco", impairment="none", terminate_on_success=False)
+
+
+def episode(env: DrinkingEnv, seed: int, steps: int = EPISODE_STEPS) -> tuple[np.ndarray, float]:
+    """(trajectory, env CPU seconds incl. reset) of one scripted episode."""
+    cpu = time.process_time()
+    obs, _ = env.reset(seed=seed)
+    seconds = time.process_time() - cpu
+    robot = ScriptedDrinker(env)
+    rows = []
+    for _ in range(steps):
+        action = robot()
+        cpu = time.process_time()
+        obs, reward, _, _, info = env.step(action)
+        seconds += time.process_time() - cpu
+        rows.append(np.concatenate([obs["robot"], obs["human"], [reward, info["task_progress"]]]))
+    return np.array(rows), seconds
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=2)
+    args = parser.parse_args()
+    envs = {name: (_make(cls), _make(cls)) for name, cls in VARIANTS.items()}  # (timed, fresh for determinism)
+    cpu = dict.fromkeys(VARIANTS, 0.0)
+    traces: dict[str, list[np.ndarray]] = {name: [] for name in VARIANTS}
+    with PhysicsClock() as clock:
+        for seed in range(args.episodes):
+            for name, (env, _) in envs.items():
+                clock.current = name
+                trace, seconds = episode(env, seed)
+                cpu[name] += seconds
+                traces[name].append(trace)
+    print("| variant | CPU ms per stepSimulation | env steps per CPU-s incl. reset | water in mouth per episode "
+          "| seeded-deterministic (max abs diff) |")
+    print("|---|---|---|---|---|")
+    for name, (env, fresh) in envs.items():
+        replay, _ = episode(fresh, args.episodes - 1)  # fresh env vs the timed env's last episode
+        diff = float(np.abs(replay - traces[name][-1]).max())
+        mouth = [int(t[-1, -1]) for t in traces[name]]
+        steps = args.episodes * EPISODE_STEPS
+        print(f"| {name} | {1e3 * clock.seconds[name] / clock.calls[name]:.2f} | {steps / cpu[name]:.1f} | "
+              f"{mouth} | {'yes' if diff == 0 else 'no'} ({diff:.1e}) |", flush=True)
+        env.close()
+        fresh.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -17,21 +17,18 @@ from humanaware_envs.scripted import run_episode
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="humanaware/FeedingSawyer-v0",
-                        help="a Feeding id (the scripted robot brings the spoon to the mouth)")
+                        help="any id: the task's scripted robot feeds, pours (Drinking) or wipes (Bed Bathing)")
     parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--preference", default="setting1")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    if not args.env.startswith("humanaware/Feeding"):
-        parser.error(f"the scripted robot serves the Feeding ids, got {args.env!r}")
-
     env = gym.make(args.env, preference=args.preference, impairment="none")
     rows = []
     start = time.perf_counter()
     for episode in range(args.episodes):
         totals = run_episode(env, seed=args.seed + episode)
         rows.append(totals)
-        print(f"episode {episode}: success={int(totals['success'])} in_mouth={int(totals['progress'])} "
+        print(f"episode {episode}: success={int(totals['success'])} progress={int(totals['progress'])} "
               f"task_reward={totals['task_reward']:.1f} human_reward={totals['human_reward']:.1f}")
     elapsed = time.perf_counter() - start
     env.close()

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 import pybullet as p
@@ -28,6 +28,9 @@ from humanaware_envs.particles import Particles
 from humanaware_envs.registration import EPISODE_STEPS
 from humanaware_envs.scripted import ScriptedDrinker
 from humanaware_envs.tasks.delivery import DrinkingEnv
+from humanaware_envs.world import FRAME_SKIP
+
+from env_speed import PhysicsClock  # benchmarks/ is on the path when run as a script
 
 
 def compound_cup(client: int, rigid: bool) -> int:
@@ -71,31 +74,6 @@ VARIANTS: dict[str, type[DrinkingEnv]] = {
 }
 
 
-class PhysicsClock:
-    """CPU seconds and calls of ``pybullet.stepSimulation``, charged to whichever variant is running."""
-
-    def __init__(self) -> None:
-        self.seconds: dict[str, float] = {}
-        self.calls: dict[str, int] = {}
-        self.current = ""
-        self._step = p.stepSimulation
-
-    def __enter__(self) -> "PhysicsClock":
-        def timed(*args: Any, **kwargs: Any):
-            start = time.process_time()
-            try:
-                return self._step(*args, **kwargs)
-            finally:
-                self.seconds[self.current] = self.seconds.get(self.current, 0.0) + time.process_time() - start
-                self.calls[self.current] = self.calls.get(self.current, 0) + 1
-
-        p.stepSimulation = timed
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        p.stepSimulation = self._step
-
-
 def _make(cls: type[DrinkingEnv]) -> DrinkingEnv:
     return cls(robot="jaco", impairment="none", terminate_on_success=False)
 
@@ -122,14 +100,15 @@ def main() -> None:
     args = parser.parse_args()
     envs = {name: (_make(cls), _make(cls)) for name, cls in VARIANTS.items()}  # (timed, fresh for determinism)
     cpu = dict.fromkeys(VARIANTS, 0.0)
+    physics = dict.fromkeys(VARIANTS, 0.0)
     traces: dict[str, list[np.ndarray]] = {name: [] for name in VARIANTS}
-    with PhysicsClock() as clock:
-        for seed in range(args.episodes):
-            for name, (env, _) in envs.items():
-                clock.current = name
+    for seed in range(args.episodes):
+        for name, (env, _) in envs.items():
+            with PhysicsClock() as clock:
                 trace, seconds = episode(env, seed)
-                cpu[name] += seconds
-                traces[name].append(trace)
+            physics[name] += clock.seconds
+            cpu[name] += seconds
+            traces[name].append(trace)
     print("| variant | CPU ms per stepSimulation | env steps per CPU-s incl. reset | water in mouth per episode "
           "| seeded-deterministic (max abs diff) |")
     print("|---|---|---|---|---|")
@@ -138,7 +117,8 @@ def main() -> None:
         diff = float(np.abs(replay - traces[name][-1]).max())
         mouth = [int(t[-1, -1]) for t in traces[name]]
         steps = args.episodes * EPISODE_STEPS
-        print(f"| {name} | {1e3 * clock.seconds[name] / clock.calls[name]:.2f} | {steps / cpu[name]:.1f} | "
+        calls = args.episodes * (env.settle_steps + FRAME_SKIP * EPISODE_STEPS)
+        print(f"| {name} | {1e3 * physics[name] / calls:.2f} | {steps / cpu[name]:.1f} | "
               f"{mouth} | {'yes' if diff == 0 else 'no'} ({diff:.1e}) |", flush=True)
         env.close()
         fresh.close()

@@ -48,6 +48,14 @@ def _residual_threshold(value: float) -> Setup:
     return setup
 
 
+def _food_dynamics(**dynamics: float) -> Setup:
+    """``changeDynamics`` on every food / water particle (e.g. ``frictionAnchor=1``)."""
+    def setup(env: AssistiveEnv) -> None:
+        for body in env.particles.ids:
+            p.changeDynamics(int(body), -1, **dynamics, physicsClientId=env.client)
+    return setup
+
+
 def _single_substep(env: AssistiveEnv) -> None:
     """One solver pass per 0.02 s stepSimulation instead of 4, with the motor gain ×4 (same joint speed)."""
     p.setPhysicsEngineParameter(numSubSteps=0, physicsClientId=env.client)
@@ -78,6 +86,18 @@ LEVERS: dict[str, Lever] = {
         ("humanaware/FeedingSawyer-v0", "humanaware/DrinkingJaco-v0", "humanaware/BedBathingSawyer-v0"),
         Version(setup=_residual_threshold(PYBULLET_RESIDUAL_THRESHOLD)),
         Version(setup=_residual_threshold(1e-4)),
+    ),
+    "food_friction_anchor": Lever(
+        "Feeding: friction anchors on the food particles (PyBullet frictionAnchor=1)",
+        ("humanaware/FeedingSawyer-v0",),
+        Version(),
+        Version(setup=_food_dynamics(frictionAnchor=1)),
+    ),
+    "food_contact_threshold": Lever(
+        "Feeding: food particles' contactProcessingThreshold 0 (contacts processed only when touching)",
+        ("humanaware/FeedingSawyer-v0",),
+        Version(),
+        Version(setup=_food_dynamics(contactProcessingThreshold=0.0)),
     ),
     "drinking_single_substep": Lever(
         "Drinking: PyBullet numSubSteps 4 -> 0 (one 0.02 s solve per stepSimulation), motor gain 0.005 -> 0.02",

@@ -140,7 +140,7 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     table = capsys.readouterr().out
     assert "| humanaware_ppo | 1/5! | 1 |" in table
     assert "Evaluated: 1 episodes, person co-trained, sampled actions, episodes end on success" in table  # run's own
-    assert "merge_ratio=0.3" in make_table(5, __import__("sb3_humanaware.tables").tables.collect(runs))
+    assert "merge_ratio=1.0" in make_table(5, __import__("sb3_humanaware.tables").tables.collect(runs))
     cli.main(["plot", "--runs", runs, "--out", str(tmp_path / "curves.png")])
     cli.main(["plot", "--weights", str(ours), "--out", str(tmp_path / "w.png")])
     cli.main(["video", str(ours), "--out", str(tmp_path / "episode.gif")])

@@ -312,6 +312,24 @@ def test_cup_holds_water(client):
         tools.cup(client, n_walls=16)
 
 
+@pytest.mark.parametrize("name", ["spoon", "cup"])
+def test_tool_core_is_inside_the_solid(client, name):
+    """The spill check's shortcut: a particle within 10 cm of the core always has tool surface
+    within 10 cm, because the core lies inside the tool's solid."""
+    rng = np.random.default_rng(0)
+    orn = p.getQuaternionFromEuler(rng.uniform(-np.pi, np.pi, 3))
+    origin = np.array((0.3, 0.2, 1.0))
+    tool = getattr(tools, name)(client, origin, orn)
+    core = np.array(p.multiplyTransforms(origin, orn, tools.TOOL_CORE[name], (0, 0, 0, 1))[0])
+    probe = _particles(client, core, [(0.0, 0.0, 0.0)])[0]
+    assert _closest(client, probe, tool) < 0  # the particle at the core penetrates the tool
+    for _ in range(30):
+        direction = rng.normal(size=3)
+        pos = core + 0.0999 * direction / np.linalg.norm(direction)
+        p.resetBasePositionAndOrientation(probe, pos.tolist(), (0, 0, 0, 1), physicsClientId=client)
+        assert p.getClosestPoints(probe, tool, 0.1, physicsClientId=client)
+
+
 def test_upstream_frame_correction():
     reference = p.getQuaternionFromEuler((0.3, -0.2, 1.1))  # any reference tool orientation
     ours = p.multiplyTransforms((0, 0, 0), reference, (0, 0, 0), tools.UPSTREAM_TO_BODY["cup"])[1]

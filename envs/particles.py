@@ -38,10 +38,12 @@ class Particles:
     :param per_axis: lattice size along x, y, z (8 food = 2x2x2, 64 water = 4x4x4).
     :param lattice_origin: world offset of lattice point (0, 0, 0) from the tool position.
     :param spacing: lattice spacing in metres.
+    :param maximal_coordinates: rigid "maximal coordinate" bodies instead of multibodies (faster to
+        solve, but not seeded-deterministic with our tools; for benchmarks/drinking_cup.py).
     """
 
     def __init__(self, world: PhysicsWorld, per_axis: int, lattice_origin: tuple[float, float, float],
-                 spacing: float = 0.01) -> None:
+                 spacing: float = 0.01, maximal_coordinates: bool = False) -> None:
         self.world = world
         grid = np.stack(np.meshgrid(*[np.arange(per_axis)] * 3, indexing="ij"), -1).reshape(-1, 3)
         self.offsets = grid * spacing + np.asarray(lattice_origin)
@@ -49,10 +51,11 @@ class Particles:
         c = world.client
         shape = p.createCollisionShape(p.GEOM_SPHERE, radius=PARTICLE_RADIUS, physicsClientId=c)
         parked = self._park_positions(np.arange(self.count))
-        # (rigid "maximal coordinate" bodies would solve faster, but their contacts with the
-        # multibody tool depend on earlier episodes, which breaks seeded determinism)
+        # (rigid "maximal coordinate" bodies solve faster, but their contacts with the
+        # tool depend on earlier episodes, which breaks seeded determinism)
         ids = p.createMultiBody(
-            PARTICLE_MASS, shape, -1, basePosition=[0, 0, 0], batchPositions=parked.tolist(), physicsClientId=c,
+            PARTICLE_MASS, shape, -1, basePosition=[0, 0, 0], batchPositions=parked.tolist(),
+            useMaximalCoordinates=maximal_coordinates, physicsClientId=c,
         )
         self.ids = np.atleast_1d(np.asarray(ids, dtype=int))
         self.live = np.zeros(self.count, dtype=bool)
@@ -84,11 +87,14 @@ class Particles:
         return np.array([p.getBasePositionAndOrientation(int(self.ids[i]), physicsClientId=c)[0] for i in indices])
 
     def update(self, mouth: np.ndarray, tool: int, human: int,
-               inside_tool: Callable[[np.ndarray], np.ndarray]) -> ParticleEvents:
+               inside_tool: Callable[[np.ndarray], np.ndarray], tool_core: np.ndarray) -> ParticleEvents:
         """Score this step: mouth entries, spills and hits (Assistive Gym's rules).
 
         :param inside_tool: predicate on (n, 3) positions; particles inside the tool
             (Drinking's cup) are skipped by the mouth and spill checks.
+        :param tool_core: world position of a point inside the tool's solid. A particle whose centre
+            is closer to it than ``SPILL_DISTANCE`` has tool surface within that distance, so it has
+            not spilled and needs no ``getClosestPoints`` query (the same verdict, cheaper).
         """
         c = self.world.client
         events = ParticleEvents()
@@ -103,6 +109,7 @@ class Particles:
             pos = self.positions(live_idx)
             check = ~inside_tool(pos)
             near_mouth = np.linalg.norm(pos - mouth, axis=1) < MOUTH_RADIUS
+            near_tool = np.linalg.norm(pos - tool_core, axis=1) < SPILL_DISTANCE
             for k, i in enumerate(live_idx):
                 if not check[k]:
                     continue
@@ -110,7 +117,7 @@ class Particles:
                 if near_mouth[k]:
                     eaten[i] = True
                     events.mouth_speed += float(np.linalg.norm(p.getBaseVelocity(body, physicsClientId=c)[0]))
-                elif not p.getClosestPoints(body, tool, SPILL_DISTANCE, physicsClientId=c):
+                elif not near_tool[k] and not p.getClosestPoints(body, tool, SPILL_DISTANCE, physicsClientId=c):
                     spilled[i] = True
         events.entered_mouth = int(eaten.sum())
         events.spilled = int(spilled.sum())

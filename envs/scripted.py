@@ -141,9 +141,10 @@ def run_episode(env, seed: int | None = None) -> dict[str, float]:
     feeder = scripted_robot(base)
     totals = {"task_reward": 0.0, "human_reward": 0.0}
     features = np.zeros(len(base.preference_feature_names))
-    done = False
+    done, steps = False, 0
     while not done:
         obs, reward, terminated, truncated, info = env.step(feeder())
+        steps += 1
         totals["task_reward"] += reward
         totals["human_reward"] += info["human_reward"]
         features += info["preference_features"]
@@ -151,4 +152,5 @@ def run_episode(env, seed: int | None = None) -> dict[str, float]:
     totals.update({f"feature/{n}": float(v) for n, v in zip(base.preference_feature_names, features)})
     totals["success"] = float(info["success"])
     totals["progress"] = float(info["task_progress"])
+    totals["steps"] = float(steps)
     return totals

@@ -241,3 +241,26 @@ def test_eval_callback_and_evaluate_policy_work():
     model.learn(400, callback=EvalCallback(eval_env, eval_freq=100, n_eval_episodes=1, verbose=0))
     mean, _ = evaluate_policy(model, eval_env, n_eval_episodes=1)
     assert np.isfinite(mean)
+
+
+def test_an_episode_that_ends_at_success_replays_to_the_same_end():
+    """The paper's protocol: a successful episode is short; its paired replay stops at the same success step."""
+    from humanaware_envs.scripted import ScriptedFeeder
+
+    def still_person_env() -> HumanInTheLoop:
+        return HumanInTheLoop(gym.make("humanaware/FeedingSawyer-v0", preference="setting1", impairment="none"),
+                              human="still")
+
+    env = still_person_env()
+
+    class Feeder:
+        def predict(self, observation, deterministic=False):
+            if env.unwrapped._steps == 0:
+                self.feeder = ScriptedFeeder(env.unwrapped)
+            return self.feeder()["robot"], None
+
+    record, actions = episode_record(env, Feeder(), seed=1)
+    assert len(actions) < 200  # ended at success, not at the time limit
+    replay_env = still_person_env()
+    np.testing.assert_array_equal(replay_record(replay_env, 1, np.concatenate([actions, actions])), record)
+    assert replay_env.unwrapped._steps == len(actions)  # stopped at its own success, not when the actions ran out

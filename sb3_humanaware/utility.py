@@ -576,7 +576,8 @@ class PreferencePosterior:
         missing = {"samples", "log_rationality", "scales", "archive", "n_updates", "n_evidence", "rng_state",
                    "rng_inc"} - set(state)
         if strict and missing:
-            raise KeyError(f"preference posterior state lacks {sorted(missing)}")
+            raise ValueError(f"preference posterior state lacks {sorted(missing)}: a model saved by sb3-humanaware 0.3.0 "
+                             "or earlier (its posterior kept no evidence); load it with that version, or retrain")
         self.samples = state["samples"].double().numpy().copy()
         self.log_rationality = state["log_rationality"].double().numpy().copy()
         self.scales = state["scales"].double().numpy().copy()

@@ -334,3 +334,11 @@ def test_bad_feedback_settings_are_named(args, message):
     with pytest.raises(ValueError, match=message):
         check_feedback(*args)
     check_feedback("replay", 0, 0, 1.0, "random")  # passive inference needs no query budget
+
+
+def test_a_posterior_saved_by_0_3_0_gets_a_clear_error():
+    old_state = PreferencePosterior(5, seed=0).state_dict()
+    for key in ("log_rationality", "n_evidence"):  # 0.3.0 kept neither
+        del old_state[key]
+    with pytest.raises(ValueError, match="saved by sb3-humanaware 0.3.0 or earlier"):
+        PreferencePosterior(5, seed=0).load_state_dict(old_state)

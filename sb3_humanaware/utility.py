@@ -576,8 +576,9 @@ class PreferencePosterior:
         missing = {"samples", "log_rationality", "scales", "archive", "n_updates", "n_evidence", "rng_state",
                    "rng_inc"} - set(state)
         if strict and missing:
-            raise ValueError(f"preference posterior state lacks {sorted(missing)}: a model saved by sb3-humanaware 0.3.0 "
-                             "or earlier (its posterior kept no evidence); load it with that version, or retrain")
+            raise ValueError(f"preference posterior state lacks {sorted(missing)}; models saved by sb3-humanaware 0.3.0 "
+                             "or earlier lack the evidence and rationality and cannot be loaded: load such a model with "
+                             "that version, or retrain")
         self.samples = state["samples"].double().numpy().copy()
         self.log_rationality = state["log_rationality"].double().numpy().copy()
         self.scales = state["scales"].double().numpy().copy()

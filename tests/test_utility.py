@@ -135,7 +135,7 @@ def test_state_dict_round_trip_restores_samples_archive_scales_and_the_random_st
     posterior.update(batch, alternatives)
     restored.update(batch, alternatives)
     np.testing.assert_array_equal(restored.samples, posterior.samples)
-    with pytest.raises(KeyError, match="evidence"):
+    with pytest.raises(ValueError, match="lacks .*evidence.*0.3.0"):
         restored.load_state_dict({"samples": posterior.state_dict()["samples"]})
 
 
@@ -340,5 +340,5 @@ def test_a_posterior_saved_by_0_3_0_gets_a_clear_error():
     old_state = PreferencePosterior(5, seed=0).state_dict()
     for key in ("log_rationality", "n_evidence"):  # 0.3.0 kept neither
         del old_state[key]
-    with pytest.raises(ValueError, match="saved by sb3-humanaware 0.3.0 or earlier"):
+    with pytest.raises(ValueError, match="models saved by sb3-humanaware 0.3.0 or earlier"):
         PreferencePosterior(5, seed=0).load_state_dict(old_state)

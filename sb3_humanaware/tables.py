@@ -102,11 +102,9 @@ def _cell(mean: float, half_width: float) -> str:
     return f"{mean:.2f} ± {'n/a' if math.isnan(half_width) else f'{half_width:.2f}'}"
 
 
-def _coverage(records: list[Record]) -> tuple[str, str, list[str]]:
-    """The Settings and Seeds cells of a row, and what keeps it from being complete."""
-    seeds: dict[str, set[int]] = defaultdict(set)
-    for record in records:
-        seeds[record["run"]["setting"]].add(record["run"]["seed"])
+def _coverage(by_setting: dict[str, list[Record]]) -> tuple[str, str, list[str]]:
+    """The Settings and Seeds cells of a row (its runs by setting), and what keeps it from being complete."""
+    seeds = {setting: {r["run"]["seed"] for r in runs} for setting, runs in by_setting.items()}
     missing = [s for s in PREFERENCE_SETTINGS if s not in seeds]
     problems = [f"missing {', '.join(missing)}"] if missing else []
     settings = f"{len(seeds)}/{len(PREFERENCE_SETTINGS)}" + (_INCOMPLETE if missing else "")
@@ -124,18 +122,17 @@ def _block(title: str, records: list[Record], row_key: Callable[[dict[str, Any]]
     rows, notes = [], []
     for name in sorted(rows_of):
         group = rows_of[name]
-        settings, seeds, problems = _coverage(group)
+        by_setting: dict[str, list[Record]] = defaultdict(list)
+        for record in group:
+            by_setting[record["run"]["setting"]].append(record)
+        settings, seeds, problems = _coverage(by_setting)
         if problems:
             if strict:
                 raise ValueError(f"{title}, row {name!r} is incomplete: {'; '.join(problems)}")
             notes.append(f"{name}: {'; '.join(problems)}")
         never = all(r["means"]["success"] == 0 for r in group)
-        cells = []
-        for key, _ in TABLE_COLUMNS:
-            by_setting: dict[str, list[float]] = defaultdict(list)
-            for record in group:
-                by_setting[record["run"]["setting"]].append(record["means"][key])
-            cells.append(_cell(*_settings_mean(by_setting)) if key == "success" or not never else "/")
+        cells = [_cell(*_settings_mean({s: [r["means"][key] for r in runs] for s, runs in by_setting.items()}))
+                 if key == "success" or not never else "/" for key, _ in TABLE_COLUMNS]
         rows.append([name, settings, seeds, *cells])
     text = f"**{title}**\n\n" + markdown_table(["Method", "Settings", "Seeds", *(t for _, t in TABLE_COLUMNS)], rows)
     if notes:

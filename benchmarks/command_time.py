@@ -13,12 +13,10 @@ import time
 import psutil
 
 
-def main() -> None:
-    if len(sys.argv) < 3:
-        sys.exit("usage: python benchmarks/command_time.py LABEL CMD [ARG ...]")
-    label, command = sys.argv[1], sys.argv[2:]
+def run_timed(command: list[str], stdout=subprocess.DEVNULL) -> tuple[int, float, float, int]:
+    """Run ``command``; return its exit code, wall seconds, CPU seconds of it and its descendants, and their count."""
     start = time.perf_counter()
-    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(command, stdout=stdout, stderr=subprocess.STDOUT if stdout is not subprocess.DEVNULL else stdout)
     root, cpu = psutil.Process(proc.pid), {}
     while proc.poll() is None:
         try:
@@ -32,8 +30,15 @@ def main() -> None:
             except psutil.Error:
                 pass
         time.sleep(0.2)
-    wall = time.perf_counter() - start
-    print(f"{label}: rc {proc.returncode}, wall {wall:.1f} s, CPU {sum(cpu.values()):.1f} s over {len(cpu)} processes")
+    return proc.returncode, time.perf_counter() - start, sum(cpu.values()), len(cpu)
+
+
+def main() -> None:
+    if len(sys.argv) < 3:
+        sys.exit("usage: python benchmarks/command_time.py LABEL CMD [ARG ...]")
+    label, command = sys.argv[1], sys.argv[2:]
+    code, wall, cpu, processes = run_timed(command)
+    print(f"{label}: rc {code}, wall {wall:.1f} s, CPU {cpu:.1f} s over {processes} processes")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,9 @@ from sb3_humanaware.checkpoints import TrainingInterrupted
 from sb3_humanaware.configs import ALGORITHMS, ConfigError, parse_pairs
 from sb3_humanaware.evaluation import describe_protocol, summary_markdown
 from sb3_humanaware.files import write_atomically
-from sb3_humanaware.runs import RunSpec, evaluate_run, evaluation_name, load_run_model, read_spec, run_human, train_run
+from sb3_humanaware.runs import (
+    RunSpec, evaluate_run, evaluation_name, load_run_model, read_spec, run_human, run_statistics, train_run,
+)
 
 PARAMS_HELP = ("hyperparameter overrides, values as Python literals (merge_ratio:0.1 utility:False net:[64,64]) or bare "
                "words (foresight:dynamic); policy_kwargs also as dict(...) with torch classes such as nn.Tanh; "
@@ -118,7 +120,7 @@ def _video(args: argparse.Namespace) -> None:
     spec = read_spec(args.run)
     model = load_run_model(Path(args.run))
     print(record(model, spec.env, spec.setting, run_human(Path(args.run), model, args.human), args.out,
-                 episodes=args.episodes, seed=args.seed))
+                 episodes=args.episodes, seed=args.seed, statistics=run_statistics(Path(args.run))))
 
 
 def _sweep(args: argparse.Namespace) -> None:

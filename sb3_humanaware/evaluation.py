@@ -17,9 +17,11 @@ from typing import Any, Iterable
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_humanaware.human import HumanPolicy, PolicyHuman
 from sb3_humanaware.maddpg import MADDPG
+from sb3_humanaware.normalization import normalized
 from sb3_humanaware.ppo import HumanAwarePPO
 from sb3_humanaware.wrappers import HISTORY_LENGTH, HumanInTheLoop
 
@@ -109,8 +111,10 @@ def model_human(model: Any) -> HumanPolicy | None:
     return None
 
 
-def evaluation_env(env_id: str, setting: str, model: BaseAlgorithm, human: str | HumanPolicy, **env_kwargs: Any) -> HumanInTheLoop:
-    """The robot's env for ``model``: the joint history only if the model's observation has one."""
+def evaluation_env(env_id: str, setting: str, model: BaseAlgorithm, human: str | HumanPolicy,
+                   statistics: VecNormalize | None = None, **env_kwargs: Any) -> gym.Env:
+    """The robot's env for ``model``: the joint history only if the model's observation has one, and the
+    observations scaled by the model's frozen ``VecNormalize`` ``statistics`` if it was trained with them."""
     env = gym.make(env_id, preference=setting, **env_kwargs)
     robot_size = env.observation_space["robot"].shape[0]
     observed = model.observation_space.shape[0]
@@ -121,12 +125,12 @@ def evaluation_env(env_id: str, setting: str, model: BaseAlgorithm, human: str |
             f"the model observes {model.observation_space.shape}, but {env_id} gives {wrapped.observation_space.shape}: "
             "was it trained on another env?"
         )
-    return wrapped
+    return normalized(wrapped, statistics)
 
 
 def evaluate(
     model: BaseAlgorithm,
-    env: HumanInTheLoop,
+    env: gym.Env,
     episodes: int = 20,
     seed: int = 1000,
     deterministic: bool = False,

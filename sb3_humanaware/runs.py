@@ -30,14 +30,17 @@ from typing import Any
 import yaml
 from humanaware_envs.multiagent import parallel_env
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_humanaware import checkpoints, zoo
+from sb3_humanaware.callbacks import EPISODES_CSV
 from sb3_humanaware.configs import ALGORITHMS, ZOO_KEYS, ConfigError, check_env_id, load_entry, validate_entry
 from sb3_humanaware.evaluation import (
     evaluate, evaluation_env, evaluation_protocol, model_human, results_record, rows_csv,
 )
 from sb3_humanaware.files import save_atomically, write_atomically
 from sb3_humanaware.maddpg import MADDPG
+from sb3_humanaware.normalization import load_statistics, statistics_beside
 
 
 @dataclass(frozen=True)
@@ -182,6 +185,33 @@ def load_run_model(folder: Path):
     return ALGORITHMS[spec.algo].load(path, device="cpu")
 
 
+def training_episodes(folder: str | Path) -> list[dict[str, float]]:
+    """Every training episode's metrics (:class:`~sb3_humanaware.callbacks.EpisodeMetrics`' ``episodes.csv``) over
+    all of the run's starts, in step order. Episodes that a start trained after the checkpoint its successor
+    resumed from are dropped: that training was discarded."""
+    starts: list[tuple[int, list[dict[str, float]]]] = []
+    for path in Path(folder).glob(f"tb/**/{EPISODES_CSV}"):
+        lines = path.read_text().splitlines()
+        for index, line in enumerate(lines):
+            if line.startswith("#"):
+                starts.append((int(json.loads(line[1:])["start_timesteps"]), []))
+                header = lines[index + 1].split(",") if index + 1 < len(lines) else []
+            elif starts and line and not line.startswith("timesteps"):
+                starts[-1][1].append({key: float(value) for key, value in zip(header, line.split(","))})
+    starts.sort(key=lambda start: start[0])
+    episodes = []
+    for (_, rows), (successor, _) in zip(starts, [*starts[1:], (None, [])]):
+        episodes += [row for row in rows if successor is None or row["timesteps"] <= successor]
+    return episodes
+
+
+def run_statistics(folder: Path) -> VecNormalize | None:
+    """The VecNormalize statistics saved with the run's final model (None for a run trained without them)."""
+    spec, path = read_spec(folder), final_model(folder)
+    statistics = statistics_beside(path, env_name(spec.env)) if path is not None else None
+    return load_statistics(statistics) if statistics is not None else None
+
+
 def run_human(folder: Path, model: Any, human: str) -> Any:
     """Resolve ``human="co-trained"`` to the person trained with the run; other choices pass through."""
     if human != "co-trained":
@@ -202,7 +232,7 @@ def evaluate_run(folder: str | Path, episodes: int = 20, human: str = "co-traine
     folder = Path(folder)
     spec = read_spec(folder)
     model = load_run_model(folder)
-    env = evaluation_env(spec.env, spec.setting, model, run_human(folder, model, human))
+    env = evaluation_env(spec.env, spec.setting, model, run_human(folder, model, human), run_statistics(folder))
     rows = evaluate(model, env, episodes=episodes, seed=seed, deterministic=deterministic)
     protocol = evaluation_protocol(env, human, episodes, deterministic)
     env.close()

@@ -18,7 +18,7 @@ from sb3_humanaware import HumanAwarePPO, __version__, cli, plots, zoo
 from sb3_humanaware.checkpoints import saved_steps
 from sb3_humanaware.configs import ALGORITHMS, CONFIG_DIR, ConfigError, load_entry, load_file, validate_entry
 from sb3_humanaware.evaluation import confidence_interval, mean_ci, summarise, summary_markdown
-from sb3_humanaware.runs import RunSpec, final_model, finished, latest_checkpoint, train_run
+from sb3_humanaware.runs import RunSpec, final_model, finished, latest_checkpoint, train_run, training_episodes
 from sb3_humanaware.sweep import grid
 from sb3_humanaware.tables import make_table
 
@@ -126,6 +126,10 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
               "--params", *TINY])
     assert final_model(folder).parent.name.endswith("_2") and saved_steps(final_model(folder)) == 600
     assert latest_checkpoint(folder)[1] == 400
+    episodes = training_episodes(folder)  # both starts' episodes, one row each
+    assert len(episodes) >= 2 and all(row["success"] in (0.0, 1.0) for row in episodes)
+    assert [row["timesteps"] for row in episodes] == sorted(row["timesteps"] for row in episodes) and episodes[-1]["timesteps"] <= 600
+    assert sum(path.read_text().count('#{"start_timesteps"') for path in folder.glob("tb/**/episodes.csv")) == 2
     cli.main(["run", "--algo", "humanaware_ppo", "--timesteps", "400", "--runs", runs, "--no-progress", "--episodes", "1",
               "--params", *TINY, "anticipation_interval:1", "utility_interval:1", "counterfactual_episodes:1"])
     ours = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
@@ -160,6 +164,18 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
         cli.main(["video", str(ours), "--out", str(tmp_path / "episode.avi")])
     with pytest.raises(SystemExit, match="other arguments"):
         cli.main(["train", "--algo", "ppo", "--timesteps", "999", "--runs", runs, "--params", *TINY])
+
+
+def test_training_episodes_drop_what_an_interrupted_start_trained_after_its_checkpoint(tmp_path):
+    def start(folder: str, first: int, ends: list[int]) -> None:
+        rows = "".join(f"{end},{end / 10},1.0\n" for end in ends)
+        (tmp_path / "tb" / folder).mkdir(parents=True)
+        (tmp_path / "tb" / folder / "episodes.csv").write_text(f'#{{"start_timesteps": {first}}}\ntimesteps,human_reward,success\n{rows}')
+
+    start("PPO_1", 0, [150, 300, 450, 600])  # interrupted at 650; its last checkpoint: 400
+    start("PPO_2", 400, [520, 700])
+    assert [row["timesteps"] for row in training_episodes(tmp_path)] == [150, 300, 520, 700]
+    assert training_episodes(tmp_path)[2] == {"timesteps": 520.0, "human_reward": 52.0, "success": 1.0}
 
 
 def test_weights_plot_is_readable_after_one_update_and_short_runs_say_what_is_missing(tmp_path, capsys):

@@ -5,18 +5,44 @@ A model trained with rl-zoo's ``normalize`` saw observations scaled by the runni
 (``<run>/<env-name>/vecnormalize.pkl``). Evaluation, videos and tables must feed the robot the same
 scaling, frozen, or they judge a policy on inputs it never saw. Rewards stay raw: the metrics are the
 env's own.
+
+On :class:`~sb3_humanaware.wrappers.HumanInTheLoop` envs the zoo normalises with :class:`RobotVecNormalize`:
+only the robot's own observation is scaled; the joint history and the episode step stay in their units,
+because HumanAwarePPO's predictor learns from the history (its labels are later frames) and its features
+extractor reads the step back as an index. For the baselines, whose observation is the robot's alone, it is
+SB3's ``VecNormalize`` exactly.
 """
 from __future__ import annotations
 
 import pickle
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 #: The statistics' file name in rl_zoo3's layout.
 STATISTICS = "vecnormalize.pkl"
+
+
+class RobotVecNormalize(VecNormalize):
+    """SB3's ``VecNormalize`` that scales only the robot's own observation of ``HumanInTheLoop`` envs (the first
+    ``layout.robot_obs_size`` entries); the joint history and the episode step pass through unchanged. Rewards
+    are normalised as ``VecNormalize`` does."""
+
+    def __init__(self, venv: VecEnv, **kwargs: Any) -> None:
+        super().__init__(venv, **kwargs)
+        layout = venv.get_attr("layout", indices=[0])[0]
+        self.scaled = np.zeros(self.observation_space.shape, dtype=bool)
+        self.scaled[layout.robot] = True
+
+    def _normalize_obs(self, obs: np.ndarray, obs_rms: RunningMeanStd) -> np.ndarray:
+        return np.where(self.scaled, super()._normalize_obs(obs, obs_rms), obs)
+
+    def _unnormalize_obs(self, obs: np.ndarray, obs_rms: RunningMeanStd) -> np.ndarray:
+        return np.where(self.scaled, super()._unnormalize_obs(obs, obs_rms), obs)
 
 
 def load_statistics(path: str | Path) -> VecNormalize:

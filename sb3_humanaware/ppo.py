@@ -36,6 +36,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from sb3_humanaware.anticipation import PREDICTORS, AnticipationTraining, check_foresight, make_predictor
 from sb3_humanaware.callbacks import HUMAN_PPO_KWARGS, HUMAN_ROLLOUT_STEPS, EpisodeMetrics, HumanCoTraining, placeholder_env
 from sb3_humanaware.files import save_atomically
+from sb3_humanaware.normalization import RobotVecNormalize
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.utility import (
     ALTERNATIVES,
@@ -311,8 +312,20 @@ class HumanAwarePPO(PPO):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfHumanAwarePPO:
+        self._check_normalization()
         return super().learn(total_timesteps, self._callbacks(callback), log_interval, tb_log_name,
                              reset_num_timesteps, progress_bar)
+
+    def _check_normalization(self) -> None:
+        """Refuse a VecNormalize that scales the joint history and the step, which the method reads in their units."""
+        normalize = self.get_vec_normalize_env()
+        if normalize is not None and normalize.norm_obs and not isinstance(normalize, RobotVecNormalize) \
+                and self.policy.features_extractor.layout.has_history:
+            raise ValueError(
+                "VecNormalize(norm_obs=True) would scale the joint history and the episode step, which HumanAwarePPO's "
+                "predictor and features extractor read in their own units: wrap the envs in "
+                "sb3_humanaware.normalization.RobotVecNormalize (what the zoo's normalize: true does), or pass norm_obs=False"
+            )
 
     def _callbacks(self, callback: MaybeCallback) -> CallbackList:
         """The method's callbacks first, then the user's."""

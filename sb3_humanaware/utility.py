@@ -69,6 +69,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_humanaware.callbacks import rollout_index
+from sb3_humanaware.normalization import normalized
 from sb3_humanaware.oracle import PreferenceOracle
 from sb3_humanaware.wrappers import HumanInTheLoop
 
@@ -825,7 +826,8 @@ class UtilityInference(BaseCallback):
                              "use alternatives='archive' or feedback='queries' for unregistered envs")
         layout = self.training_env.get_attr("layout", indices=[0])[0]
         spec = dataclasses.replace(spec, additional_wrappers=())  # the two-agent env as registered (no wrappers)
-        return HumanInTheLoop(gym.make(spec), human="still", reward_mode="misaligned", history_length=layout.history_length)
+        env = HumanInTheLoop(gym.make(spec), human="still", reward_mode="misaligned", history_length=layout.history_length)
+        return normalized(env, self.model.get_vec_normalize_env())  # the robot acts on what it trains on
 
     def _counterfactual_features(self) -> np.ndarray:
         """Records [R, Φ] of episodes by the current robot policy with a person who holds still."""

@@ -21,7 +21,8 @@ evaluation, ``enjoy``). It also
   run saves no final model and exits with 128 + the signal number;
 - continues the step counter when resuming with ``-i checkpoint.zip`` (rl_zoo3 would restart it at 0,
   which would also restart HumanAwarePPO's schedule): ``-n`` is then the number of *further* steps;
-- writes the final model and its VecNormalize statistics atomically.
+- writes the final model and its VecNormalize statistics atomically; ``normalize`` on our envs scales the robot's
+  own observation only (:class:`~sb3_humanaware.normalization.RobotVecNormalize`).
 
 The zoo applies ``env_wrapper`` outside its Monitor, so the Monitor records the task reward; the
 paper's metrics reach TensorBoard through the ``EpisodeMetrics`` callback (``metrics/*``).
@@ -41,6 +42,7 @@ from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.utils import StoreDict
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_humanaware import HumanCoTraining
 from sb3_humanaware.checkpoints import RunCheckpoint, TrainingInterrupted
@@ -55,6 +57,7 @@ from sb3_humanaware.configs import (
     validate_entry,
 )
 from sb3_humanaware.files import save_atomically
+from sb3_humanaware.normalization import STATISTICS, RobotVecNormalize
 
 COMMANDS = ("train", "enjoy")
 #: Default ``-f`` of both commands (rl_zoo3's is ``logs`` in the working directory): under the CLI's runs root.
@@ -102,6 +105,15 @@ class ResumingExperimentManager(ExperimentManager):
         if self.algo in ZOO_ALGORITHMS:
             validate_entry(self.algo, hyperparams, where=where)
         return super()._preprocess_hyperparams(build_entry(hyperparams, where=where))
+
+    def _maybe_normalize(self, env: VecEnv, eval_env: bool) -> VecEnv:
+        """rl_zoo3's normalisation, with :class:`~sb3_humanaware.normalization.RobotVecNormalize` for new
+        statistics on our envs (a resumed run loads its saved ones, of whichever class, as the zoo does)."""
+        saved = os.path.join(os.path.dirname(self.trained_agent), self.env_name, STATISTICS)
+        if not self.normalize or os.path.exists(saved) or not env.has_attr("layout"):
+            return super()._maybe_normalize(env, eval_env)
+        kwargs = {**self.normalize_kwargs, **({"norm_reward": False, "training": False} if eval_env else {})}
+        return RobotVecNormalize(env, **kwargs)
 
     def create_callbacks(self) -> None:
         save_freq, self.save_freq = self.save_freq, 0

@@ -10,7 +10,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_humanaware import cli, zoo
 from sb3_humanaware.evaluation import evaluation_env
-from sb3_humanaware.normalization import NormalizedObservation, load_statistics, normalized
+from sb3_humanaware.normalization import NormalizedObservation, RobotVecNormalize, load_statistics, normalized
 from sb3_humanaware.runs import final_model, load_run_model, run_human, run_statistics
 
 ENV = "humanaware/FeedingSawyer-v0"
@@ -92,7 +92,8 @@ def test_zoo_enjoy_loads_the_saved_statistics(tmp_path, monkeypatch):
     zoo.main(["train", "--algo", "ppo_coopt", "--env", ENV, "-n", "200", "-f", str(tmp_path), "--eval-freq", "-1",
               "-params", *TINY, "normalize:True"])
     run = tmp_path / "ppo_coopt" / "humanaware-FeedingSawyer-v0_1"
-    assert (run / "humanaware-FeedingSawyer-v0" / "vecnormalize.pkl").is_file()
+    statistics = load_statistics(run / "humanaware-FeedingSawyer-v0" / "vecnormalize.pkl")
+    assert isinstance(statistics, RobotVecNormalize)  # the zoo's normalize on our envs (robot obs only)
     loaded: list[str] = []
     load = VecNormalize.load
 
@@ -103,3 +104,27 @@ def test_zoo_enjoy_loads_the_saved_statistics(tmp_path, monkeypatch):
     monkeypatch.setattr(VecNormalize, "load", staticmethod(spy))
     zoo.main(["enjoy", "--algo", "ppo_coopt", "--env", ENV, "-f", str(tmp_path), "--no-render", "-n", "20"])
     assert loaded and loaded[0].endswith("humanaware-FeedingSawyer-v0/vecnormalize.pkl")
+
+
+def test_humanaware_ppo_normalises_the_robot_observation_only():
+    from fake_env import make_fake
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_humanaware import HumanAwarePPO
+
+    small = {"n_steps": 200, "batch_size": 100, "n_epochs": 1, "anticipation_interval": 1, "utility_interval": 1,
+             "anticipation_epochs": 1, "seed": 0, "n_envs": 1}
+    venv = lambda: make_vec_env(make_fake, n_envs=1, seed=0, env_kwargs={"human": "co-trained", "reward_mode": "estimated"})  # noqa: E731
+    with pytest.raises(ValueError, match="would scale the joint history.*RobotVecNormalize"):
+        HumanAwarePPO("MlpPolicy", VecNormalize(venv()), **small).learn(200)
+    model = HumanAwarePPO("MlpPolicy", RobotVecNormalize(venv()), **small).learn(400)
+    layout = model.policy.features_extractor.layout
+    observations = model.rollout_buffer.observations.reshape(-1, layout.size)  # (flattened by train())
+    steps = observations[:, layout.step][:, 0] * model.policy.features_extractor.episode_steps
+    np.testing.assert_allclose(steps, np.rint(steps), atol=1e-4)  # the step index is still an index
+    assert np.abs(observations[:, layout.robot]).max() <= 10.0  # the robot's own part is scaled and clipped
+    raw = model.get_vec_normalize_env().get_original_obs()[0]
+    scaled = model.get_vec_normalize_env().normalize_obs(raw)
+    history = slice(layout.robot.stop, layout.step.start)
+    np.testing.assert_array_equal(scaled[history], raw[history])
+    assert not np.allclose(scaled[layout.robot], raw[layout.robot])

@@ -5,7 +5,8 @@
 A robot that acts — by default the scripted feeder (:class:`humanaware_envs.scripted.ScriptedFeeder`) with
 Gaussian action noise and a per-episode speed factor, so that episodes differ in how fast, how hard and how
 cleanly the food arrives (for BedBathing, which the feeder does not serve, smoothed random actions), with the
-scripted person; ``--model RUN_DIR`` (a run folder or a HumanAwarePPO zip) for a trained robot and its
+scripted person; ``--model RUN_DIR`` (a run folder of ``sb3-humanaware run``, a ``feeding_learning.py`` folder or a HumanAwarePPO
+zip) for a trained robot (acting on its saved observation normalisation, if any) and its
 co-trained person — runs ``--episodes`` episodes. Their records [task return, Φ] are the queries' candidates.
 The simulated person (:class:`~sb3_humanaware.oracle.PreferenceOracle`, explicit feedback) answers each query
 Boltzmann-rationally on its own return (task + w·Φ) with ``--rationality`` per task-reward unit; only its answer
@@ -30,7 +31,8 @@ import torch as th
 from humanaware_envs.scripted import ScriptedFeeder
 
 from sb3_humanaware import HumanAwarePPO, HumanInTheLoop, PreferenceOracle, PreferencePosterior
-from sb3_humanaware.evaluation import model_human
+from sb3_humanaware.evaluation import evaluation_env, model_human
+from sb3_humanaware.runs import load_run_model, run_statistics
 from sb3_humanaware.utility import QUERY_SELECTIONS, ask_queries, episode_record
 
 
@@ -62,12 +64,14 @@ def candidate_records(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]
     rng = np.random.default_rng(args.seed)
     if args.model:
         path = Path(args.model)
-        model = HumanAwarePPO.load(path / "robot.zip" if path.is_dir() else path, device="cpu")
+        if (path / "run.json").is_file():  # a run folder of sb3-humanaware train/run
+            model, statistics = load_run_model(path), run_statistics(path)
+        else:  # a benchmarks/feeding_learning.py folder or a zip
+            model, statistics = HumanAwarePPO.load(path / "robot.zip" if path.is_dir() else path, device="cpu"), None
         person = model_human(model)
         if person is None:
             raise SystemExit(f"{args.model} holds no co-trained person")
-        history = model.policy.features_extractor.layout.history_length
-        env = HumanInTheLoop(gym.make(args.env, preference=args.setting), human=person, history_length=history)
+        env = evaluation_env(args.env, args.setting, model, person, statistics)
         robot = model
     else:
         env = HumanInTheLoop(gym.make(args.env, preference=args.setting), human="scripted")
@@ -117,7 +121,7 @@ def main() -> None:
     parser.add_argument("--rationality", type=float, default=1.0, help="the person's β per task-reward unit")
     parser.add_argument("--noise", type=float, default=0.5, help="largest robot action noise (std)")
     parser.add_argument("--repeats", type=int, default=3, help="answer/selection seeds")
-    parser.add_argument("--model", help="a HumanAwarePPO run folder (robot.zip) or zip, with its co-trained person")
+    parser.add_argument("--model", help="a HumanAwarePPO run folder (sb3-humanaware run's, or robot.zip inside) or zip, with its co-trained person")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     if args.queries < 1 or args.every < 1 or args.episodes < 2:

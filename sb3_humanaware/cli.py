@@ -41,7 +41,8 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env", default="humanaware/FeedingSawyer-v0", help="env id")
     parser.add_argument("--setting", default="setting1", choices=sorted(PREFERENCE_SETTINGS), help="the person's preference")
     parser.add_argument("--timesteps", type=int, default=500_000, help="the run's budget of environment steps")
-    parser.add_argument("--config", help="hyperparameter YAML (default: the packaged zoo_configs/<algo>.yml)")
+    parser.add_argument("--config", help="hyperparameter YAML, or a packaged preset by name: 'paper' (the method's "
+                        "settings, zoo_configs/<algo>_paper.yml) (default: the packaged zoo_configs/<algo>.yml)")
     parser.add_argument("--name", default="", help="the method's label in tables and plots (default: the algo)")
     parser.add_argument("--params", nargs="*", default=[], metavar="KEY:VALUE", help=PARAMS_HELP)
     parser.add_argument("--runs", default="runs", help="root folder of all runs")

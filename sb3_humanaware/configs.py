@@ -40,6 +40,8 @@ from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.ppo import HumanAwarePPO
 
 CONFIG_DIR = Path(__file__).with_name("zoo_configs")
+#: Packaged presets besides each algorithm's default file, by name (``--config paper``).
+PRESETS = ("paper",)
 #: Algorithm keys trained through rl_zoo3 (its ``--algo`` names) and their classes; ``ppo_coopt`` is PPO on the
 #: co-opt reward (its own key, so its runs and default file are its own).
 ZOO_ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
@@ -83,6 +85,21 @@ def default_config(algo: str) -> Path:
     return CONFIG_DIR / f"{algo}.yml"
 
 
+def config_path(algo: str, config: str | Path | None = None) -> Path:
+    """The hyperparameter file of ``config``: the packaged default (None), a packaged preset by name
+    (:data:`PRESETS`: ``paper`` is ``zoo_configs/<algo>_paper.yml``), or a path."""
+    if config is None:
+        return default_config(algo)
+    if str(config) in PRESETS:
+        _check_algo(algo)
+        path = CONFIG_DIR / f"{algo}_{config}.yml"
+        if not path.is_file():
+            having = sorted(p.stem.removesuffix(f"_{config}") for p in CONFIG_DIR.glob(f"*_{config}.yml"))
+            raise ConfigError(f"{algo} has no packaged {config!r} preset; the algorithms that have one: {having}")
+        return path
+    return Path(config)
+
+
 def _check_algo(algo: str) -> None:
     if algo not in ALGORITHMS:
         raise ConfigError(f"unknown algorithm {algo!r}; valid: {sorted(ALGORITHMS)}")
@@ -109,8 +126,9 @@ def load_file(path: str | Path) -> dict[str, Any]:
 
 
 def load_entry(algo: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The validated entry for ``env_id`` (falling back to ``default``) of ``path`` or the packaged file."""
-    path = Path(path) if path is not None else default_config(algo)
+    """The validated entry for ``env_id`` (falling back to ``default``) of ``path`` (a file or a packaged preset's
+    name, see :func:`config_path`) or the packaged default file."""
+    path = config_path(algo, path)
     data = load_file(path)
     entry = data.get(env_id, data.get("default"))
     if entry is None:

@@ -47,10 +47,12 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_humanaware import HumanCoTraining
 from sb3_humanaware.checkpoints import RunCheckpoint, TrainingInterrupted
 from sb3_humanaware.configs import (
+    PRESETS,
     ZOO_ALGORITHMS,
     ConfigError,
     build_entry,
     check_env_id,
+    config_path,
     default_config,
     load_entry,
     parse_pairs,
@@ -176,6 +178,8 @@ def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
         check_env_id(known.env)
         if known.conf_file is None:
             arguments += ["--conf-file", str(default_config(known.algo))]
+        elif known.conf_file in PRESETS:  # a packaged preset by name: the zoo needs its path
+            arguments[arguments.index(known.conf_file)] = str(config_path(known.algo, known.conf_file))
         entry = load_entry(known.algo, known.env, known.conf_file)
         if known.num_threads is None:
             arguments += ["--num-threads", "1"]

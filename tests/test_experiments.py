@@ -16,7 +16,9 @@ from humanaware_envs.registration import ENV_IDS
 
 from sb3_humanaware import HumanAwarePPO, __version__, cli, plots, zoo
 from sb3_humanaware.checkpoints import saved_steps
-from sb3_humanaware.configs import ALGORITHMS, CONFIG_DIR, ConfigError, load_entry, load_file, validate_entry
+from sb3_humanaware.configs import (
+    ALGORITHMS, CONFIG_DIR, PRESETS, ConfigError, config_path, load_entry, load_file, validate_entry,
+)
 from sb3_humanaware.evaluation import confidence_interval, mean_ci, summarise, summary_markdown
 from sb3_humanaware.runs import RunSpec, final_model, finished, latest_checkpoint, train_run, training_episodes
 from sb3_humanaware.sweep import grid
@@ -30,10 +32,21 @@ pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 @pytest.mark.parametrize("algo", sorted(ALGORITHMS))
 def test_every_packaged_file_has_a_valid_entry_for_every_env_id(algo):
-    data = load_file(CONFIG_DIR / f"{algo}.yml")
-    assert set(ENV_IDS) <= set(data)
-    for env_id in ENV_IDS:
-        assert load_entry(algo, env_id)["n_timesteps"] > 0
+    for preset in (None, *(p for p in PRESETS if (CONFIG_DIR / f"{algo}_{p}.yml").is_file())):
+        data = load_file(config_path(algo, preset))
+        assert set(ENV_IDS) <= set(data)
+        for env_id in ENV_IDS:
+            assert load_entry(algo, env_id, preset)["n_timesteps"] > 0
+
+
+def test_the_paper_preset_is_selectable_by_name_everywhere():
+    for algo in ("ppo", "humanaware_ppo", "ppo_coopt"):
+        assert config_path(algo, "paper") == CONFIG_DIR / f"{algo}_paper.yml"
+        assert load_entry(algo, ENV, "paper")["n_epochs"] == 10 and "normalize" not in load_entry(algo, ENV, "paper")
+    with pytest.raises(ConfigError, match="td3 has no packaged 'paper' preset.*'humanaware_ppo', 'ppo', 'ppo_coopt'"):
+        load_entry("td3", ENV, "paper")
+    arguments = zoo.prepare_arguments("train", ["--algo", "ppo", "--env", ENV, "--conf-file", "paper"])
+    assert arguments[arguments.index("--conf-file") + 1] == str(CONFIG_DIR / "ppo_paper.yml")
 
 
 def test_bad_files_name_the_key_or_value(tmp_path):

@@ -1,0 +1,55 @@
+# HumanAwarePPO (anticipation + utility), rl-zoo format; see docs/humanaware_ppo.md.
+# Starting point: method.md §3 (4000-step rollouts, gamma 0.99, GAE 0.95, clip 0.2, 64-64 tanh, log-std -0.5,
+# 2.4M steps). Our choice, not a tuned result: SB3 minibatches (250 x 10 epochs) instead of the authors'
+# 80 full-batch steps. Every key except the zoo's own is a HumanAwarePPO constructor argument.
+default: &defaults
+  n_timesteps: !!float 2.4e6
+  policy: MlpPolicy
+  n_envs: 2  # SubprocVecEnv workers (sb3_humanaware.zoo picks them), the person batched above
+  n_steps: 2000  # per env: 4000 steps per rollout in all, as method.md §3
+  batch_size: 250
+  n_epochs: 10
+  learning_rate: !!float 3e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  anticipation: true
+  utility: true
+  foresight: dynamic
+  predictor: mlp
+  anticipation_interval: 5
+  utility_interval: 5
+  feedback: replay
+  merge: power
+  merge_ratio: 1.0
+  preference_prior: nonnegative
+  rationality: inferred
+  preference_scale: 1.0
+  preference_max_spread: 1.0
+  env_kwargs:
+    preference: setting1
+  env_wrapper:
+    - sb3_humanaware.wrappers.HumanInTheLoop:
+        human: batched
+        reward_mode: estimated
+        history_length: 10
+  vec_env_wrapper:
+    - sb3_humanaware.vec_env.BatchedHuman:
+        human: co-trained
+
+humanaware/FeedingSawyer-v0: *defaults
+humanaware/FeedingJaco-v0: *defaults
+humanaware/FeedingBaxter-v0: *defaults
+humanaware/FeedingPR2-v0: *defaults
+humanaware/FeedingPanda-v0: *defaults
+humanaware/DrinkingSawyer-v0: *defaults
+humanaware/DrinkingJaco-v0: *defaults
+humanaware/DrinkingBaxter-v0: *defaults
+humanaware/DrinkingPR2-v0: *defaults
+humanaware/DrinkingPanda-v0: *defaults
+humanaware/BedBathingSawyer-v0: *defaults
+humanaware/BedBathingJaco-v0: *defaults
+humanaware/BedBathingBaxter-v0: *defaults
+humanaware/BedBathingPR2-v0: *defaults
+humanaware/BedBathingPanda-v0: *defaults

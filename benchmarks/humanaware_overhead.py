@@ -5,7 +5,7 @@ env in one process, (a) SB3's PPO with ``HumanCoTraining`` and (b) HumanAwarePPO
 utility on, which also co-trains the person), on FeedingSawyer (setting1) with the same
 ``HumanInTheLoop`` observation and the same PPO settings. With 4000-step rollouts, 40k steps include two
 predictor trainings and one posterior update (plus the warm-up batch) — the method's schedule.
-Prints seconds per 1000 steps and the ratio.
+Prints wall and CPU seconds per 1000 steps and the ratios (CPU is the one to read on a shared machine).
 """
 from __future__ import annotations
 
@@ -30,25 +30,29 @@ def env(reward_mode: str):
     )
 
 
-def timed(model, steps: int, callback=None) -> float:
-    start = time.perf_counter()
+def timed(model, steps: int, callback=None) -> tuple[float, float]:
+    """Wall and CPU seconds (this process: everything runs in it) of ``model.learn(steps)``."""
+    start, cpu = time.perf_counter(), time.process_time()
     model.learn(steps, callback=callback)
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=40_000)
+    parser.add_argument("--feedback", choices=("replay", "queries", "both"), default=None,
+                        help="HumanAwarePPO's evidence (default: its default)")
     args = parser.parse_args()
     th.set_num_threads(1)
     ppo = PPO("MlpPolicy", env("misaligned"), seed=0, policy_kwargs=ROBOT_POLICY_KWARGS, **PPO_SETTINGS)
-    ppo_seconds = timed(ppo, args.steps, HumanCoTraining())
-    ours = HumanAwarePPO("MlpPolicy", env("estimated"), seed=0, **PPO_SETTINGS)
-    ours_seconds = timed(ours, args.steps)
+    ppo_wall, ppo_cpu = timed(ppo, args.steps, HumanCoTraining())
+    feedback = {"feedback": args.feedback} if args.feedback else {}
+    ours = HumanAwarePPO("MlpPolicy", env("estimated"), seed=0, **PPO_SETTINGS, **feedback)
+    ours_wall, ours_cpu = timed(ours, args.steps)
     per_k = lambda s: 1000 * s / args.steps  # noqa: E731
-    print(f"PPO + HumanCoTraining: {per_k(ppo_seconds):.2f} s / 1000 steps")
-    print(f"HumanAwarePPO:         {per_k(ours_seconds):.2f} s / 1000 steps")
-    print(f"ratio: {ours_seconds / ppo_seconds:.2f}")
+    print(f"PPO + HumanCoTraining: {per_k(ppo_wall):.2f} s wall, {per_k(ppo_cpu):.2f} s CPU / 1000 steps")
+    print(f"HumanAwarePPO ({ours.feedback}): {per_k(ours_wall):.2f} s wall, {per_k(ours_cpu):.2f} s CPU / 1000 steps")
+    print(f"ratio: wall {ours_wall / ppo_wall:.2f}, CPU {ours_cpu / ppo_cpu:.2f}")
 
 
 if __name__ == "__main__":

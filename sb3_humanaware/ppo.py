@@ -92,9 +92,10 @@ class HumanAwarePPO(PPO):
         the same robot actions and a person who holds still: paired counterfactuals), ``"counterfactual"`` (new
         episodes of the current robot with a still person, unpaired) or ``"archive"`` (earlier training episodes).
     :param counterfactual_episodes: replayed (or counterfactual) episodes per inference.
-    :param feedback: the evidence: ``"replay"`` (passive demonstrations against ``alternatives``, the paper's
-        interaction-only inference), ``"queries"`` (explicit feedback: the person answers pairwise preference
-        queries) or ``"both"``, in one posterior.
+    :param feedback: the evidence: ``"both"`` (default: demonstrations and the person's answers, in one posterior;
+        measured in docs/benchmarks.md), ``"replay"`` (passive demonstrations against ``alternatives`` only, the
+        paper's interaction-only inference) or ``"queries"`` (explicit feedback only: the person answers pairwise
+        preference queries).
     :param queries_per_update: queries asked per posterior update (with ``"queries"``/``"both"``).
     :param query_budget: queries asked in the whole run, at most.
     :param query_candidates: the latest this many training episodes are the queries' candidates.
@@ -156,7 +157,7 @@ class HumanAwarePPO(PPO):
         utility_interval: int = 5,
         alternatives: str = "replay",
         counterfactual_episodes: int = 10,
-        feedback: str = "replay",
+        feedback: str = "both",
         queries_per_update: int = 10,
         query_budget: int = 200,
         query_candidates: int = 30,

@@ -20,7 +20,7 @@ default: &defaults
   predictor: mlp
   anticipation_interval: 5
   utility_interval: 5
-  feedback: replay
+  feedback: both  # demonstrations and the person's answers (docs/benchmarks.md); replay: the paper's passive inference
   merge: power
   merge_ratio: 1.0
   preference_prior: nonnegative

@@ -1,4 +1,5 @@
-# HumanAwarePPO (anticipation + utility), rl-zoo format; see docs/humanaware_ppo.md.
+# HumanAwarePPO's "paper" preset (--config paper): the method's settings as 0.4.0 shipped them, with the
+# paper's passive, interaction-only inference (feedback: replay). rl-zoo format; see docs/humanaware_ppo.md.
 # Starting point: method.md §3 (4000-step rollouts, gamma 0.99, GAE 0.95, clip 0.2, 64-64 tanh, log-std -0.5,
 # 2.4M steps). Our choice, not a tuned result: SB3 minibatches (250 x 10 epochs) instead of the authors'
 # 80 full-batch steps. Every key except the zoo's own is a HumanAwarePPO constructor argument.

@@ -1,3 +1,4 @@
+# The "paper" preset (--config paper): the method's PPO settings as 0.4.0 shipped them.
 # PPO co-opt (oracle): the robot gets the person's own reward, task + true preference. Not a fair
 # baseline (it reads the hidden weights through its reward); it bounds what the method can reach.
 default: &defaults

@@ -1,3 +1,4 @@
+# The "paper" preset (--config paper): the method's PPO settings as 0.4.0 shipped them.
 # PPO on the misaligned reward (task only), the robot's own observation, a co-trained person.
 # The same PPO settings as humanaware_ppo.yml (method.md §3 with SB3 minibatches).
 default: &defaults

@@ -127,7 +127,8 @@ def _video(args: argparse.Namespace) -> None:
 def _sweep(args: argparse.Namespace) -> None:
     from sb3_humanaware.sweep import grid, sweep
 
-    specs = grid(args.algos, args.envs, args.settings, args.seeds, args.timesteps, parse_pairs(args.params), args.name)
+    specs = grid(args.algos, args.envs, args.settings, args.seeds, args.timesteps, parse_pairs(args.params), args.name,
+                 args.config)
     for result in sweep(specs, args.runs, episodes=args.episodes, address=args.address, num_cpus=args.num_cpus):
         success, reward = result["summary"]["success"][0], result["summary"]["human_reward"][0]
         print(f"{result['folder']}: success {success:.2f}, human reward {reward:.1f}")
@@ -197,6 +198,8 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--timesteps", type=int, default=500_000, help="each run's budget")
     sweep.add_argument("--params", nargs="*", default=[], metavar="KEY:VALUE", help=PARAMS_HELP)
     sweep.add_argument("--name", default="", help="the method's label (default: the algo)")
+    sweep.add_argument("--config", help="hyperparameter YAML, or a packaged preset by name: 'paper' "
+                       "(default: each algorithm's packaged zoo_configs/<algo>.yml)")
     sweep.add_argument("--episodes", type=int, default=20, help="evaluation episodes per run")
     sweep.add_argument("--runs", default="runs", help="root folder of the runs")
     sweep.add_argument("--address", help="an existing Ray cluster (default: start a local Ray for this call)")

@@ -14,10 +14,11 @@ from sb3_humanaware.runs import RunSpec, evaluate_run, train_run
 
 
 def grid(algos: Sequence[str], envs: Sequence[str], settings: Sequence[str], seeds: Sequence[int], timesteps: int,
-         params: dict[str, Any] | None = None, name: str = "") -> list[RunSpec]:
-    """Every combination of algorithm, env, setting and seed, with the same steps and overrides."""
-    return [RunSpec(algo=a, env=e, setting=s, seed=k, timesteps=timesteps, name=name, params=dict(params or {}))
-            for a, e, s, k in itertools.product(algos, envs, settings, seeds)]
+         params: dict[str, Any] | None = None, name: str = "", config: str | None = None) -> list[RunSpec]:
+    """Every combination of algorithm, env, setting and seed, with the same steps, overrides and hyperparameter
+    file (``config``: a path or a packaged preset's name; default each algorithm's packaged file)."""
+    return [RunSpec(algo=a, env=e, setting=s, seed=k, timesteps=timesteps, name=name, params=dict(params or {}),
+                    config=config) for a, e, s, k in itertools.product(algos, envs, settings, seeds)]
 
 
 def run_job(spec: RunSpec, runs: str, episodes: int) -> dict[str, Any]:

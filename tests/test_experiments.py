@@ -45,6 +45,7 @@ def test_the_paper_preset_is_selectable_by_name_everywhere():
         assert load_entry(algo, ENV, "paper")["n_epochs"] == 10 and "normalize" not in load_entry(algo, ENV, "paper")
     with pytest.raises(ConfigError, match="td3 has no packaged 'paper' preset.*'humanaware_ppo', 'ppo', 'ppo_coopt'"):
         load_entry("td3", ENV, "paper")
+    assert all(spec.config == "paper" for spec in grid(["ppo", "humanaware_ppo"], [ENV], ["setting1"], [0], 100, config="paper"))
     arguments = zoo.prepare_arguments("train", ["--algo", "ppo", "--env", ENV, "--conf-file", "paper"])
     assert arguments[arguments.index("--conf-file") + 1] == str(CONFIG_DIR / "ppo_paper.yml")
 

@@ -34,10 +34,16 @@ CANDIDATES: dict[str, list[str]] = {
     "normalize_rollout2000": ["normalize:True", "n_steps:2000", "batch_size:125"],
     "normalize_std0": ["normalize:True", "policy_kwargs:dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), "
                        "activation_fn=nn.Tanh, log_std_init=0.0)"],
+    # the person's part: the robot with a person who holds still (no co-training), evaluated with it
+    "normalize_still_person": ["normalize:True", "env_wrapper:[{'sb3_humanaware.wrappers.HumanInTheLoop': "
+                               "{'human': 'still', 'reward_mode': 'misaligned', 'history_length': 0}}]",
+                               "vec_env_wrapper:[]", "callback:['sb3_humanaware.callbacks.EpisodeMetrics']"],
     "normalize_wide": ["normalize:True", "policy_kwargs:dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), "
                        "activation_fn=nn.Tanh, log_std_init=-0.5)"],
 }
 ONE_ENV = ["n_envs:1", "n_steps:4000"]
+#: Candidates trained (and so evaluated) with a person who holds still.
+STILL_PERSON = frozenset({"normalize_still_person"})
 
 
 def run_folder(runs: Path, algo: str, candidate: str, env: str, setting: str, seed: int) -> Path:
@@ -52,7 +58,8 @@ def train(args: argparse.Namespace, candidate: str, seed: int) -> tuple[float, f
     folder.mkdir(parents=True, exist_ok=True)
     command = ["sb3-humanaware", "run", "--algo", args.algo, "--env", args.env, "--setting", args.setting,
                "--timesteps", str(args.timesteps), "--name", f"{args.algo}-{candidate}", "--runs", str(args.runs),
-               "--seed", str(seed), "--no-progress", "--params", *ONE_ENV, *CANDIDATES[candidate]]
+               "--seed", str(seed), "--no-progress", "--human", "still" if candidate in STILL_PERSON else "co-trained",
+               "--params", *ONE_ENV, *CANDIDATES[candidate]]
     with (folder.parent / f"seed{seed}.log").open("a") as log:
         code, wall, cpu, _ = run_timed(command, stdout=log)
     if code != 0:

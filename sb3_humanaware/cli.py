@@ -70,7 +70,7 @@ def _run(args: argparse.Namespace) -> None:
     from sb3_humanaware import plots
 
     folder = train_run(_spec(args, args.seed), args.runs, save_freq=args.save_freq, progress=not args.no_progress)
-    record = evaluate_run(folder, episodes=args.episodes, deterministic=args.deterministic)
+    record = evaluate_run(folder, episodes=args.episodes, human=args.human, deterministic=args.deterministic)
     print(f"\n{args.algo} on {args.env} ({args.setting}), {describe_protocol(record['protocol'])}:\n")
     print(summary_markdown(record["summary"]))
     print(f"learning curves: {plots.learning_curves(folder, folder / 'curves.png')}")
@@ -149,6 +149,8 @@ def parser() -> argparse.ArgumentParser:
     _run_arguments(run)
     run.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
     run.add_argument("--deterministic", action="store_true", help=_DETERMINISTIC_HELP)
+    run.add_argument("--human", default="co-trained",
+                     help="the person of the evaluation: co-trained (saved with the run), scripted, still, frozen:<path>")
     run.set_defaults(handler=_run)
 
     evaluate = command("eval", help="evaluate a run's final model: the paper's columns, mean and 95%% CI")

@@ -2,7 +2,8 @@
 
 ``python benchmarks/preset_study.py --algo ppo --timesteps 200000 --runs runs/presets --candidates paper normalize``
 trains every candidate (and seed) with ``sb3-humanaware run --algo ALGO --name ALGO-<candidate>`` from the
-packaged config plus the candidate's overrides (:data:`CANDIDATES`), on one env with the configs' 4000-step
+``paper`` preset (``--config paper``: the method's settings, 0.4.0's defaults) plus the candidate's overrides
+(:data:`CANDIDATES`), on one env with the configs' 4000-step
 rollout (``n_envs:1 n_steps:4000``; a candidate may set its own), ``--jobs`` runs at a time. A run that was
 interrupted resumes from its checkpoint when the study is started again; a finished one is only read.
 It then prints one row per candidate and seed: success and human reward of the last 100 training episodes
@@ -25,7 +26,7 @@ from sb3_humanaware.runs import RunSpec, training_episodes
 
 #: Each candidate's overrides of the packaged config (``--params`` words), by name.
 CANDIDATES: dict[str, list[str]] = {
-    "paper": [],  # the method's preset as shipped in 0.4.0
+    "paper": [],  # the method's preset as shipped in 0.4.0 (--config paper)
     "normalize": ["normalize:True"],  # VecNormalize: observations and rewards (rl-zoo's PyBullet presets)
     "normalize_reward": ["normalize:dict(norm_obs=False, norm_reward=True)"],
     "normalize_epochs20": ["normalize:True", "n_epochs:20"],
@@ -58,6 +59,7 @@ def train(args: argparse.Namespace, candidate: str, seed: int) -> tuple[float, f
     folder.mkdir(parents=True, exist_ok=True)
     command = ["sb3-humanaware", "run", "--algo", args.algo, "--env", args.env, "--setting", args.setting,
                "--timesteps", str(args.timesteps), "--name", f"{args.algo}-{candidate}", "--runs", str(args.runs),
+               "--config", "paper",
                "--seed", str(seed), "--no-progress", "--human", "still" if candidate in STILL_PERSON else "co-trained",
                "--params", *ONE_ENV, *CANDIDATES[candidate]]
     with (folder.parent / f"seed{seed}.log").open("a") as log:

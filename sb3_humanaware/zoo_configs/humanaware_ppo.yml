@@ -1,7 +1,9 @@
 # HumanAwarePPO (anticipation + utility), rl-zoo format; see docs/humanaware_ppo.md.
 # Starting point: method.md §3 (4000-step rollouts, gamma 0.99, GAE 0.95, clip 0.2, 64-64 tanh, log-std -0.5,
 # 2.4M steps). Our choice, not a tuned result: SB3 minibatches (250 x 10 epochs) instead of the authors'
-# 80 full-batch steps. Every key except the zoo's own is a HumanAwarePPO constructor argument.
+# 80 full-batch steps. Since 0.5.0: normalisation (the preset study) and feedback: both; 0.4.0's settings are the
+# `paper` preset (humanaware_ppo_paper.yml, --config paper). Every key except the zoo's own is a HumanAwarePPO
+# constructor argument.
 default: &defaults
   n_timesteps: !!float 2.4e6
   policy: MlpPolicy
@@ -14,6 +16,9 @@ default: &defaults
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
+  # the preset study (docs/benchmarks.md): VecNormalize of the robot's observation and reward; on our envs the
+  # zoo scales the robot's own observation only (RobotVecNormalize), and eval/video/enjoy reuse the statistics
+  normalize: true
   anticipation: true
   utility: true
   foresight: dynamic

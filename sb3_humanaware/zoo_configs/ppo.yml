@@ -1,5 +1,6 @@
 # PPO on the misaligned reward (task only), the robot's own observation, a co-trained person.
-# The same PPO settings as humanaware_ppo.yml (method.md §3 with SB3 minibatches).
+# The same PPO settings as humanaware_ppo.yml: method.md §3 with SB3 minibatches and, since 0.5.0, normalisation
+# (the preset study); 0.4.0's settings are the `paper` preset (ppo_paper.yml, --config paper).
 default: &defaults
   n_timesteps: !!float 2.4e6
   policy: MlpPolicy
@@ -12,6 +13,9 @@ default: &defaults
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
+  # the preset study (docs/benchmarks.md): VecNormalize of the robot's observation and reward; on our envs the
+  # zoo scales the robot's own observation only (RobotVecNormalize), and eval/video/enjoy reuse the statistics
+  normalize: true
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, log_std_init=-0.5)"
   env_kwargs:
     preference: setting1

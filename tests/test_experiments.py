@@ -131,7 +131,9 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     folder = tmp_path / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
     assert finished(folder) and (folder / "human.zip").is_file()
     checkpoint, steps = latest_checkpoint(folder)
-    assert steps == 200 and {p.name for p in checkpoint.iterdir()} == {"model.zip", "human.zip", "checkpoint.json"}
+    assert steps == 200 and {p.name for p in checkpoint.iterdir()} == {"model.zip", "human.zip", "checkpoint.json",
+                                                                       "humanaware-FeedingSawyer-v0"}  # (VecNormalize)
+    assert (checkpoint / "humanaware-FeedingSawyer-v0" / "vecnormalize.pkl").is_file()
     # a longer budget: not finished, so it resumes from the checkpoint and continues the step counter
     final_model(folder).unlink()
     spec = json.loads((folder / "run.json").read_text())

@@ -257,6 +257,20 @@ def test_bad_values_get_one_line_and_the_corrected_command_then_works(tmp_path):
     assert finished(folder) and json.loads((folder / "run.json").read_text())["params"]["batch_size"] == 100
 
 
+def test_run_evaluates_with_the_person_asked_for(tmp_path, monkeypatch, capsys):
+    asked = {}
+
+    def evaluate(folder, **kwargs):
+        asked.update(kwargs)
+        raise SystemExit("evaluated")
+
+    monkeypatch.setattr(cli, "train_run", lambda spec, runs, **kwargs: tmp_path)
+    monkeypatch.setattr(cli, "evaluate_run", evaluate)
+    with pytest.raises(SystemExit, match="evaluated"):
+        cli.main(["run", "--algo", "ppo", "--human", "still", "--episodes", "3"])
+    assert asked["human"] == "still" and asked["episodes"] == 3
+
+
 def test_zoo_help_version_and_defaults(capsys):
     zoo.main(["--help"])
     assert "usage: python -m sb3_humanaware.zoo" in capsys.readouterr().out

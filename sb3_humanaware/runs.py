@@ -20,6 +20,8 @@ trained anything. MADDPG, trained outside rl_zoo3, has no checkpoints.
 """
 from __future__ import annotations
 
+import csv
+import io
 import json
 import re
 import zipfile
@@ -191,13 +193,10 @@ def training_episodes(folder: str | Path) -> list[dict[str, float]]:
     resumed from are dropped: that training was discarded."""
     starts: list[tuple[int, list[dict[str, float]]]] = []
     for path in Path(folder).glob(f"tb/**/{EPISODES_CSV}"):
-        lines = path.read_text().splitlines()
-        for index, line in enumerate(lines):
-            if line.startswith("#"):
-                starts.append((int(json.loads(line[1:])["start_timesteps"]), []))
-                header = lines[index + 1].split(",") if index + 1 < len(lines) else []
-            elif starts and line and not line.startswith("timesteps"):
-                starts[-1][1].append({key: float(value) for key, value in zip(header, line.split(","))})
+        for block in re.split(r"^#", path.read_text(), flags=re.MULTILINE)[1:]:  # one per start: its line, then CSV
+            start, _, table = block.partition("\n")
+            rows = [{key: float(value) for key, value in row.items()} for row in csv.DictReader(io.StringIO(table))]
+            starts.append((int(json.loads(start)["start_timesteps"]), rows))
     starts.sort(key=lambda start: start[0])
     episodes = []
     for (_, rows), (successor, _) in zip(starts, [*starts[1:], (None, [])]):

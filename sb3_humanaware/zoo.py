@@ -179,7 +179,10 @@ def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
         if known.conf_file is None:
             arguments += ["--conf-file", str(default_config(known.algo))]
         elif known.conf_file in PRESETS:  # a packaged preset by name: the zoo needs its path
-            arguments[arguments.index(known.conf_file)] = str(config_path(known.algo, known.conf_file))
+            path = str(config_path(known.algo, known.conf_file))
+            flag = max(i for i, word in enumerate(arguments) if word in ("-conf", "--conf-file")  # argparse: the last wins
+                       or word.startswith(("-conf=", "--conf-file=")))
+            arguments[flag:flag + (1 if "=" in arguments[flag] else 2)] = ["--conf-file", path]
         entry = load_entry(known.algo, known.env, known.conf_file)
         if known.num_threads is None:
             arguments += ["--num-threads", "1"]

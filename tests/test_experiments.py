@@ -48,6 +48,9 @@ def test_the_paper_preset_is_selectable_by_name_everywhere():
     assert all(spec.config == "paper" for spec in grid(["ppo", "humanaware_ppo"], [ENV], ["setting1"], [0], 100, config="paper"))
     arguments = zoo.prepare_arguments("train", ["--algo", "ppo", "--env", ENV, "--conf-file", "paper"])
     assert arguments[arguments.index("--conf-file") + 1] == str(CONFIG_DIR / "ppo_paper.yml")
+    for words in (["--conf-file=paper"], ["-conf", "paper"], ["--name", "paper", "-conf", "x.yml", "-conf", "paper"]):
+        arguments = zoo.prepare_arguments("train", ["--algo", "ppo", "--env", ENV, *words])
+        assert arguments[arguments.index("--conf-file") + 1] == str(CONFIG_DIR / "ppo_paper.yml")
 
 
 def test_bad_files_name_the_key_or_value(tmp_path):

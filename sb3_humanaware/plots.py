@@ -15,9 +15,12 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 from sb3_humanaware.checkpoints import saved_steps  # noqa: E402
 from sb3_humanaware.files import atomic_path  # noqa: E402
-from sb3_humanaware.runs import final_model, latest_checkpoint, read_spec  # noqa: E402
+from sb3_humanaware.runs import final_model, latest_checkpoint, read_spec, training_episodes  # noqa: E402
 
-CURVES = (("metrics/human_reward", "human reward"), ("metrics/success", "success rate"))
+CURVES = (("human_reward", "human reward"), ("success", "success rate"))
+#: Learning curves average the training episodes that ended in this trailing window (the issue tracker's and
+#: the docs' "last 100 training episodes").
+WINDOW = 100
 #: Series with at most this many points are drawn with markers (a single point is otherwise invisible).
 MARKERS_UP_TO = 30
 
@@ -43,8 +46,25 @@ def scalars(folder: str | Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(steps)[order], np.asarray(values)[order]
 
 
+def training_curve(folder: str | Path, metric: str, window: int = WINDOW) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, values) of a metric's mean over the last ``window`` training episodes, at each episode's end.
+
+    From the run's ``episodes.csv`` (every episode, resumed starts joined without the training they discarded);
+    for runs that have none (trained before 0.5.0), the TensorBoard means per log interval."""
+    episodes = training_episodes(folder)
+    if not episodes:
+        return scalars(folder, f"metrics/{metric}")
+    steps = np.array([row["timesteps"] for row in episodes])
+    values = np.array([row[metric] for row in episodes])
+    sums = np.cumsum(np.concatenate([[0.0], values]))
+    counts = np.minimum(np.arange(1, len(values) + 1), window)
+    ends = np.arange(1, len(values) + 1)
+    return steps, (sums[ends] - sums[ends - counts]) / counts
+
+
 def learning_curves(runs: str | Path, out: str | Path, env: str | None = None, setting: str | None = None) -> Path:
-    """Human reward and success rate vs steps, one line per method (mean over its runs), shaded ± 1 std."""
+    """Human reward and success rate of the training episodes (:func:`training_curve`) vs steps, one line per
+    method (mean over its runs), shaded ± 1 std."""
     groups: dict[str, list[Path]] = defaultdict(list)
     for path in sorted(Path(runs).glob("**/run.json")):
         spec = read_spec(path.parent)
@@ -55,7 +75,7 @@ def learning_curves(runs: str | Path, out: str | Path, env: str | None = None, s
     figure, axes = plt.subplots(1, len(CURVES), figsize=(6 * len(CURVES), 4))
     for axis, (tag, title) in zip(axes, CURVES):
         for label, folders in sorted(groups.items()):
-            series = [s for s in (scalars(f, tag) for f in folders) if len(s[0])]
+            series = [s for s in (training_curve(f, tag) for f in folders) if len(s[0])]
             if not series:
                 continue
             start, end = max(s[0] for s, _ in series), min(s[-1] for s, _ in series)
@@ -68,7 +88,8 @@ def learning_curves(runs: str | Path, out: str | Path, env: str | None = None, s
         if not axis.lines:
             axis.text(0.5, 0.5, "no finished training episode yet", ha="center", transform=axis.transAxes)
         axis.set_xlabel("environment steps")
-        axis.set_title(title)
+        axis.set_title(f"{title} of the training episodes")
+        axis.set_ylabel(f"mean of the last {WINDOW} episodes")
         if axis.lines:
             axis.legend()
     return _save(figure, out)

@@ -305,3 +305,13 @@ def test_sweep_runs_train_and_eval_jobs_on_a_local_ray(tmp_path):
               "--runs", str(tmp_path), "--num-cpus", "1", "--params", *TINY])
     evaluated = sorted(tmp_path.glob("ppo/*/setting1/seed*/eval.json"))
     assert [p.parent.name for p in evaluated] == ["seed3"]
+
+
+def test_training_curve_is_the_trailing_mean_of_the_last_window_episodes(tmp_path):
+    (tmp_path / "tb" / "PPO_1").mkdir(parents=True)
+    rows = "".join(f"{100 * (k + 1)},{k},{float(k % 2)}\n" for k in range(6))
+    (tmp_path / "tb" / "PPO_1" / "episodes.csv").write_text(f'#{{"start_timesteps": 0}}\ntimesteps,human_reward,success\n{rows}')
+    steps, values = plots.training_curve(tmp_path, "human_reward", window=3)
+    assert steps.tolist() == [100, 200, 300, 400, 500, 600]
+    assert values.tolist() == [0.0, 0.5, 1.0, 2.0, 3.0, 4.0]  # the first episodes average what there is
+    assert plots.training_curve(tmp_path, "success", window=4)[1][-1] == 0.5

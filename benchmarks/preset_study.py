@@ -18,11 +18,10 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
 from command_time import run_timed
 
 from sb3_humanaware.evaluation import format_cell, markdown_table
-from sb3_humanaware.runs import RunSpec, training_episodes
+from sb3_humanaware.runs import RunSpec, recent_training
 
 #: Each candidate's overrides of the packaged config (``--params`` words), by name.
 CANDIDATES: dict[str, list[str]] = {
@@ -71,10 +70,9 @@ def train(args: argparse.Namespace, candidate: str, seed: int) -> tuple[float, f
 
 def row(args: argparse.Namespace, candidate: str, seed: int, wall: float, cpu: float) -> list[str]:
     folder = run_folder(args.runs, args.algo, candidate, args.env, args.setting, seed)
-    episodes = training_episodes(folder)[-100:]
+    training = recent_training(folder)
     evaluation = json.loads((folder / "eval.json").read_text())["summary"]
-    mean = lambda key: float(np.mean([episode[key] for episode in episodes]))  # noqa: E731
-    return [candidate, str(seed), f"{mean('success'):.2f}", f"{mean('human_reward'):.1f}",
+    return [candidate, str(seed), f"{training['success']:.2f}", f"{training['human_reward']:.1f}",
             format_cell(*evaluation["success"]), format_cell(*evaluation["human_reward"], digits=1),
             f"{wall / 60:.1f}", f"{cpu / 60:.1f}"]
 

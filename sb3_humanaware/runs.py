@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from humanaware_envs.multiagent import parallel_env
 from stable_baselines3.common.logger import configure
@@ -202,6 +203,14 @@ def training_episodes(folder: str | Path) -> list[dict[str, float]]:
     for (_, rows), (successor, _) in zip(starts, [*starts[1:], (None, [])]):
         episodes += [row for row in rows if successor is None or row["timesteps"] <= successor]
     return episodes
+
+
+def recent_training(folder: str | Path, last: int = 100) -> dict[str, float]:
+    """Each metric's mean over the run's last ``last`` training episodes (:func:`training_episodes`), with
+    ``episodes``: how many there were (at most ``last``; 0, and nothing else, for a run without any)."""
+    episodes = training_episodes(folder)[-last:]
+    means = {key: float(np.mean([row[key] for row in episodes])) for key in (episodes[0] if episodes else {})}
+    return {**means, "episodes": float(len(episodes))}
 
 
 def run_statistics(folder: Path) -> VecNormalize | None:

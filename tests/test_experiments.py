@@ -20,7 +20,9 @@ from sb3_humanaware.configs import (
     ALGORITHMS, CONFIG_DIR, PRESETS, ConfigError, config_path, load_entry, load_file, validate_entry,
 )
 from sb3_humanaware.evaluation import confidence_interval, mean_ci, summarise, summary_markdown
-from sb3_humanaware.runs import RunSpec, final_model, finished, latest_checkpoint, train_run, training_episodes
+from sb3_humanaware.runs import (
+    RunSpec, final_model, finished, latest_checkpoint, recent_training, train_run, training_episodes,
+)
 from sb3_humanaware.sweep import grid
 from sb3_humanaware.tables import make_table
 
@@ -315,3 +317,5 @@ def test_training_curve_is_the_trailing_mean_of_the_last_window_episodes(tmp_pat
     assert steps.tolist() == [100, 200, 300, 400, 500, 600]
     assert values.tolist() == [0.0, 0.5, 1.0, 2.0, 3.0, 4.0]  # the first episodes average what there is
     assert plots.training_curve(tmp_path, "success", window=4)[1][-1] == 0.5
+    assert recent_training(tmp_path, last=4) == {"timesteps": 450.0, "human_reward": 3.5, "success": 0.5, "episodes": 4.0}
+    assert recent_training(tmp_path / "tb") == {"episodes": 0.0}  # no episodes.csv below it

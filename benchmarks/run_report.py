@@ -45,11 +45,11 @@ def label(folder: Path) -> str:
     return f"{spec.label}, {spec.env.removeprefix('humanaware/')}, {spec.setting}, seed {spec.seed}"
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", type=Path, help="run folders (each with a run.json)")
     parser.add_argument("--last", type=int, default=100, help="training episodes to average (default 100)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     names = [name for _, name in COLUMNS]
     training_rows, evaluation_rows = [], []
     for folder in args.runs:

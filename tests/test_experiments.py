@@ -1,6 +1,7 @@
 """The experiments toolchain: configs, the rl-zoo entry point, the CLI (train/eval/table/plot/video/sweep)."""
 from __future__ import annotations
 
+import importlib.util
 import json
 import shlex
 import subprocess
@@ -129,6 +130,14 @@ def test_rl_zoo_train_and_enjoy_with_our_algorithm(tmp_path, monkeypatch):
         zoo.main(["fly"])
 
 
+def benchmark_module(name: str):
+    """A script of benchmarks/ as a module."""
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).parents[1] / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     runs = str(tmp_path)
     cli.main(["train", "--algo", "ppo", "--timesteps", "400", "--runs", runs, "--save-freq", "200", "--no-progress",
@@ -167,6 +176,11 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
         assert (run / "eval.json").read_text() == own and len(json.loads(own)["episodes"]) == 1
     cli.main(["eval", str(folder), "--episodes", "3", "--replace"])
     assert len(json.loads((folder / "eval.json").read_text())["episodes"]) == 3
+    capsys.readouterr()
+    benchmark_module("run_report").main([str(folder)])
+    report = capsys.readouterr().out.strip().splitlines()
+    assert report[4].startswith("| ppo, FeedingSawyer-v0, setting1, seed 0 | 600 |")  # the final model's steps
+    assert report[-1].startswith("| ppo, FeedingSawyer-v0, setting1, seed 0 |") and report[-1].count("|") == 10
     cli.main(["eval", str(folder), "--episodes", "1", "--replace"])
     capsys.readouterr()
     with pytest.raises(SystemExit, match="cannot share a table: .*trained (600|400) steps.*trained (600|400) steps"):

@@ -23,6 +23,7 @@ from command_time import run_timed
 from sb3_humanaware.evaluation import format_cell, markdown_table
 from sb3_humanaware.runs import RunSpec, recent_training
 
+WIDE = "policy_kwargs:dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.Tanh, log_std_init=-0.5)"
 #: Each candidate's overrides of the packaged config (``--params`` words), by name.
 CANDIDATES: dict[str, list[str]] = {
     "paper": [],  # the method's preset as shipped in 0.4.0 (--config paper)
@@ -38,8 +39,10 @@ CANDIDATES: dict[str, list[str]] = {
     "normalize_still_person": ["normalize:True", "env_wrapper:[{'sb3_humanaware.wrappers.HumanInTheLoop': "
                                "{'human': 'still', 'reward_mode': 'misaligned', 'history_length': 0}}]",
                                "vec_env_wrapper:[]", "callback:['sb3_humanaware.callbacks.EpisodeMetrics']"],
-    "normalize_wide": ["normalize:True", "policy_kwargs:dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), "
-                       "activation_fn=nn.Tanh, log_std_init=-0.5)"],
+    "normalize_wide": ["normalize:True", WIDE],
+    # the learning rate annealed linearly to 0 at the budget's end (rl_zoo3's lin_ schedule; resumed runs keep it)
+    "normalize_lin": ["normalize:True", "learning_rate:lin_3e-4"],
+    "normalize_lin_wide": ["normalize:True", "learning_rate:lin_3e-4", WIDE],
 }
 ONE_ENV = ["n_envs:1", "n_steps:4000"]
 #: Candidates trained (and so evaluated) with a person who holds still.

@@ -16,7 +16,9 @@ Layout (``runs/`` by default)::
 ``humanaware_ppo-no_utility`` for an ablation). A run is finished when its final model holds the budget's
 steps. Trained again with the same arguments, an unfinished run resumes from its latest readable checkpoint
 (robot, person and VecNormalize statistics together); a run with other arguments is refused once it has
-trained anything. MADDPG, trained outside rl_zoo3, has no checkpoints.
+trained anything, and so is a resumption whose config now gives other settings than the run started with
+(an upgrade that changed a packaged preset, an edited YAML file). MADDPG, trained outside rl_zoo3, has no
+checkpoints.
 """
 from __future__ import annotations
 
@@ -127,8 +129,11 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
     folder = spec.folder(runs)
     if (folder / "run.json").is_file() and read_spec(folder) != spec and _trained_anything(folder):
         raise ConfigError(f"{folder} holds a run with other arguments ({read_spec(folder)}); choose another --name or --runs")
+    done = (folder / "run.json").is_file() and finished(folder)
+    if not done and (folder / "config.yml").is_file() and _trained_anything(folder):
+        _check_same_settings(folder, spec, entry)
     write_atomically(folder / "run.json", json.dumps(asdict(spec), indent=2))
-    if finished(folder):
+    if done:
         return folder
     checkpoint = latest_checkpoint(folder) if spec.algo != "maddpg" else None
     if spec.algo != "maddpg":
@@ -160,6 +165,38 @@ def _train_maddpg(spec: RunSpec, folder: Path, entry: dict[str, Any]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     save_atomically(model.save, out / f"{env_name(spec.env)}.zip")
     env.close()
+
+
+def _settings(entry: dict[str, Any]) -> dict[str, Any]:
+    """A config entry as YAML gives it back, without the budget (``run.json``'s) and the person's file paths
+    (each start points them anew)."""
+    settings = yaml.safe_load(yaml.safe_dump(entry))
+    settings.pop("n_timesteps", None)
+    callbacks = settings.get("callback", [])
+    callbacks = callbacks if isinstance(callbacks, list) else [callbacks]
+    plain = []
+    for callback in callbacks:
+        name, kwargs = next(iter(callback.items())) if isinstance(callback, dict) else (callback, {})
+        kwargs = {key: value for key, value in (kwargs or {}).items() if key not in ("save_path", "load_path")}
+        plain.append({name: kwargs} if kwargs else name)
+    if "callback" in settings:
+        settings["callback"] = plain
+    return settings
+
+
+def _check_same_settings(folder: Path, spec: RunSpec, entry: dict[str, Any]) -> None:
+    """Refuse to resume a run whose config now gives other settings than the ones it started with (the packaged
+    preset changed in an upgrade, or its YAML file was edited): the run would mix two settings."""
+    started = _settings(yaml.safe_load((folder / "config.yml").read_text()).get(spec.env, {}))
+    now = _settings(entry)
+    changed = sorted(key for key in started.keys() | now.keys() if started.get(key) != now.get(key))
+    if changed:
+        raise ConfigError(
+            f"{folder} started with other settings than {spec.config or 'the packaged'} config gives now "
+            f"(changed: {', '.join(changed)}; e.g. {changed[0]}: {started.get(changed[0])!r} then, "
+            f"{now.get(changed[0])!r} now): finish it with the settings it started with (the version of "
+            "sb3-humanaware, or the config file, that started it), or start a new run with another --name or --runs"
+        )
 
 
 def _point_human_callbacks(entry: dict[str, Any], human_path: Path, resume: Path | None) -> None:

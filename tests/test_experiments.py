@@ -333,3 +333,22 @@ def test_training_curve_is_the_trailing_mean_of_the_last_window_episodes(tmp_pat
     assert plots.training_curve(tmp_path, "success", window=4)[1][-1] == 0.5
     assert recent_training(tmp_path, last=4) == {"timesteps": 450.0, "human_reward": 3.5, "success": 0.5, "episodes": 4.0}
     assert recent_training(tmp_path / "tb") == {"episodes": 0.0}  # no episodes.csv below it
+
+
+def test_a_run_is_not_resumed_with_settings_other_than_those_it_started_with(tmp_path):
+    spec = RunSpec(algo="ppo", env="humanaware/FeedingSawyer-v0", setting="setting1", seed=0, timesteps=400,
+                   params={"n_steps": 100, "batch_size": 100, "n_epochs": 1})
+    folder = train_run(spec, tmp_path, save_freq=200, progress=False)
+    final_model(folder).unlink()  # unfinished: the next start resumes from the 200-step checkpoint
+    config = folder / "config.yml"
+    started = yaml.safe_load(config.read_text())
+    started[spec.env]["gamma"] = 0.95  # as if the packaged preset had changed since the run started
+    config.write_text(yaml.safe_dump(started, sort_keys=False))
+    edited = config.read_text()
+    with pytest.raises(ConfigError, match=r"other settings .*changed: gamma; e.g. gamma: 0.95 then, 0.99 now"):
+        train_run(spec, tmp_path, save_freq=200, progress=False)
+    assert config.read_text() == edited and final_model(folder) is None  # refused before anything was written
+    started[spec.env]["gamma"] = 0.99  # the same settings again: it resumes (the person's paths may differ)
+    config.write_text(yaml.safe_dump(started, sort_keys=False))
+    train_run(spec, tmp_path, save_freq=200, progress=False)
+    assert saved_steps(final_model(folder)) == 400

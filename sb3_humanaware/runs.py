@@ -167,20 +167,26 @@ def _train_maddpg(spec: RunSpec, folder: Path, entry: dict[str, Any]) -> None:
     env.close()
 
 
+def _callbacks(entry: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """The entry's callbacks as (dotted name, keyword arguments)."""
+    callbacks = entry.get("callback", [])
+    callbacks = callbacks if isinstance(callbacks, list) else [callbacks]
+    return [(next(iter(c.items())) if isinstance(c, dict) else (c, None)) for c in callbacks]
+
+
+def _with_callbacks(entry: dict[str, Any], callbacks: list[tuple[str, dict[str, Any]]]) -> None:
+    """Set the entry's callbacks, each as the zoo writes it: a bare name, or {name: keyword arguments}."""
+    if callbacks:
+        entry["callback"] = [{name: kwargs} if kwargs else name for name, kwargs in callbacks]
+
+
 def _settings(entry: dict[str, Any]) -> dict[str, Any]:
     """A config entry as YAML gives it back, without the budget (``run.json``'s) and the person's file paths
     (each start points them anew)."""
     settings = yaml.safe_load(yaml.safe_dump(entry))
     settings.pop("n_timesteps", None)
-    callbacks = settings.get("callback", [])
-    callbacks = callbacks if isinstance(callbacks, list) else [callbacks]
-    plain = []
-    for callback in callbacks:
-        name, kwargs = next(iter(callback.items())) if isinstance(callback, dict) else (callback, {})
-        kwargs = {key: value for key, value in (kwargs or {}).items() if key not in ("save_path", "load_path")}
-        plain.append({name: kwargs} if kwargs else name)
-    if "callback" in settings:
-        settings["callback"] = plain
+    _with_callbacks(settings, [(name, {key: value for key, value in (kwargs or {}).items()
+                                       if key not in ("save_path", "load_path")}) for name, kwargs in _callbacks(settings)])
     return settings
 
 
@@ -201,19 +207,15 @@ def _check_same_settings(folder: Path, spec: RunSpec, entry: dict[str, Any]) -> 
 
 def _point_human_callbacks(entry: dict[str, Any], human_path: Path, resume: Path | None) -> None:
     """Have HumanCoTraining save the person next to the run, and resume from the checkpoint's person (``resume``)."""
-    callbacks = entry.get("callback", [])
-    callbacks = callbacks if isinstance(callbacks, list) else [callbacks]
     pointed = []
-    for callback in callbacks:
-        name, kwargs = (next(iter(callback.items())) if isinstance(callback, dict) else (callback, {}))
+    for name, kwargs in _callbacks(entry):
         if name.endswith("HumanCoTraining"):
-            kwargs = {**(kwargs or {}), "save_path": str(human_path)}
-            kwargs.pop("load_path", None)
+            kwargs = {key: value for key, value in (kwargs or {}).items() if key != "load_path"}
+            kwargs["save_path"] = str(human_path)
             if resume is not None:
                 kwargs["load_path"] = str(resume)
-        pointed.append({name: kwargs} if kwargs else name)
-    if pointed:
-        entry["callback"] = pointed
+        pointed.append((name, kwargs))
+    _with_callbacks(entry, pointed)
 
 
 def load_run_model(folder: Path):

@@ -15,9 +15,8 @@ from pathlib import Path
 
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from sb3_humanaware.checkpoints import saved_steps
 from sb3_humanaware.evaluation import COLUMNS, format_cell, markdown_table
-from sb3_humanaware.runs import final_model, latest_checkpoint, read_spec, recent_training
+from sb3_humanaware.runs import read_spec, recent_training, trained_steps
 
 
 def training_wall_hours(folder: Path) -> float:
@@ -29,15 +28,6 @@ def training_wall_hours(folder: Path) -> float:
         if times:
             seconds += max(times) - min(times)
     return seconds / 3600
-
-
-def steps_trained(folder: Path) -> int:
-    """The final model's steps, else the latest checkpoint's (a run still in progress)."""
-    model = final_model(folder)
-    if model is not None:
-        return saved_steps(model)
-    checkpoint = latest_checkpoint(folder)
-    return checkpoint[1] if checkpoint is not None else 0
 
 
 def label(folder: Path) -> str:
@@ -55,7 +45,7 @@ def main(argv: list[str] | None = None) -> None:
     for folder in args.runs:
         training = recent_training(folder, args.last)
         cells = [f"{training[key]:.2f}" if key in training else "–" for key, _ in COLUMNS]
-        training_rows.append([label(folder), str(steps_trained(folder)), f"{training_wall_hours(folder):.2f}",
+        training_rows.append([label(folder), str(trained_steps(folder)), f"{training_wall_hours(folder):.2f}",
                               str(int(training["episodes"])), *cells])
         evaluation = folder / "eval.json"
         if evaluation.is_file():

@@ -13,9 +13,8 @@ import yaml  # noqa: E402
 from humanaware_envs.preferences import PREFERENCE_FEATURES, resolve_preference_weights  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
-from sb3_humanaware.checkpoints import saved_steps  # noqa: E402
 from sb3_humanaware.files import atomic_path  # noqa: E402
-from sb3_humanaware.runs import final_model, latest_checkpoint, read_spec, training_episodes  # noqa: E402
+from sb3_humanaware.runs import read_spec, trained_steps, training_episodes  # noqa: E402
 
 CURVES = (("human_reward", "human reward"), ("success", "success rate"))
 #: Learning curves average the training episodes that ended in this trailing window (the issue tracker's and
@@ -137,8 +136,7 @@ def missing_estimate(folder: Path) -> str:
     if not entry.get("utility", True):
         return f"{folder} was trained with utility=False: it has no preference estimate"
     interval, rollout = entry.get("utility_interval", 5), entry.get("n_steps", 4000) * entry.get("n_envs", 1)
-    model, checkpoint = final_model(folder), latest_checkpoint(folder)
-    steps = saved_steps(model) if model is not None else (checkpoint[1] if checkpoint is not None else 0)
+    steps = trained_steps(folder)
     return (f"{folder} has no preference estimate yet: the posterior is first updated after utility_interval={interval} "
             f"rollouts of {rollout} steps ({interval * rollout} steps), and this run has {steps}; "
             "train longer, or set --params utility_interval:1")

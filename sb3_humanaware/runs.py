@@ -87,6 +87,15 @@ def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
     return checkpoints.latest_checkpoint(folder.glob("zoo/*/*/checkpoints/*"))
 
 
+def trained_steps(folder: Path) -> int:
+    """The steps the run holds: its final model's, else its latest checkpoint's (0 before the first)."""
+    model = final_model(folder)
+    if model is not None:
+        return checkpoints.saved_steps(model)
+    checkpoint = latest_checkpoint(folder)
+    return checkpoint[1] if checkpoint is not None else 0
+
+
 def finished(folder: Path) -> bool:
     """Whether the run's final model holds at least the budget's steps."""
     model = final_model(folder)
@@ -167,14 +176,14 @@ def _train_maddpg(spec: RunSpec, folder: Path, entry: dict[str, Any]) -> None:
     env.close()
 
 
-def _callbacks(entry: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
-    """The entry's callbacks as (dotted name, keyword arguments)."""
+def _callbacks(entry: dict[str, Any]) -> list[tuple[str, dict[str, Any] | None]]:
+    """The entry's callbacks as (dotted name, keyword arguments; None for a bare name)."""
     callbacks = entry.get("callback", [])
     callbacks = callbacks if isinstance(callbacks, list) else [callbacks]
     return [(next(iter(c.items())) if isinstance(c, dict) else (c, None)) for c in callbacks]
 
 
-def _with_callbacks(entry: dict[str, Any], callbacks: list[tuple[str, dict[str, Any]]]) -> None:
+def _with_callbacks(entry: dict[str, Any], callbacks: list[tuple[str, dict[str, Any] | None]]) -> None:
     """Set the entry's callbacks, each as the zoo writes it: a bare name, or {name: keyword arguments}."""
     if callbacks:
         entry["callback"] = [{name: kwargs} if kwargs else name for name, kwargs in callbacks]

@@ -43,6 +43,10 @@ CANDIDATES: dict[str, list[str]] = {
     # the learning rate annealed linearly to 0 at the budget's end (rl_zoo3's lin_ schedule; resumed runs keep it)
     "normalize_lin": ["normalize:True", "learning_rate:lin_3e-4"],
     "normalize_lin_wide": ["normalize:True", "learning_rate:lin_3e-4", WIDE],
+    # and the person's learning rate annealed with the robot's progress (HumanCoTraining(learning_rate=...))
+    "normalize_lin_person_lin": ["normalize:True", "learning_rate:lin_3e-4",
+                                 "callback:[{'sb3_humanaware.callbacks.HumanCoTraining': {'learning_rate': 'lin_3e-4'}}, "
+                                 "'sb3_humanaware.callbacks.EpisodeMetrics']"],
 }
 ONE_ENV = ["n_envs:1", "n_steps:4000"]
 #: Candidates trained (and so evaluated) with a person who holds still.

@@ -13,7 +13,8 @@ algorithm (PPO, TD3, ...) collects its own rollouts. Who calls what, per vector 
     HumanCoTraining._on_step (main process) reads self.locals["infos"]
         -> human PPO's RolloutBuffer.add (reward + γ·V(terminal obs) at a time-limit truncation,
            V from the learner, whose parameters are the ones the person acts with until the next update)
-        -> buffer full: compute_returns_and_advantage, human PPO's own train(), "human/*" scalars
+        -> buffer full: compute_returns_and_advantage, human PPO's own train() at the robot's training
+           progress (its learning-rate schedule follows the robot's), "human/*" scalars
            into the robot's logger, push_human_parameters(numpy state dict) to the BatchedHuman
            (or to every env's copy), save
 """
@@ -32,6 +33,8 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
+from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_humanaware.files import save_atomically
@@ -59,6 +62,28 @@ HUMAN_PPO_KWARGS: dict[str, Any] = {
     "max_grad_norm": float("inf"),  # the method clips no gradients
     "normalize_advantage": True,
 }
+
+
+def learning_rate_schedule(value: float | str) -> Schedule:
+    """The person's learning rate as a schedule of the robot's training progress.
+
+    :param value: a number (constant), or ``"lin_<number>"`` (rl-zoo's notation): from that number down to 0
+        at the end of the robot's training, as the robot's own ``learning_rate: lin_<number>``.
+    :return: a function of the progress remaining (1 at the start, 0 at the end).
+    """
+    if isinstance(value, str):
+        kind, _, number = value.partition("_")
+        try:
+            start = float(number)
+        except ValueError:
+            start = -1.0
+        if kind != "lin" or not start >= 0:
+            raise ValueError(f"the person's learning rate must be a number >= 0 or 'lin_<number>' (annealed "
+                             f"linearly to 0 over the robot's training), got {value!r}")
+        return LinearSchedule(start, 0.0, 1.0)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+        raise ValueError(f"the person's learning rate must be a number >= 0 or 'lin_<number>', got {value!r}")
+    return FloatSchedule(float(value))
 
 
 class _SpacesOnlyEnv(gym.Env):
@@ -98,6 +123,9 @@ class HumanCoTraining(BaseCallback):
     :param n_steps: steps per env between updates; default ``HUMAN_ROLLOUT_STEPS // n_envs``.
     :param batch_size: minibatch size; default the whole buffer (full-batch, as the method).
     :param ppo_kwargs: overrides of :data:`HUMAN_PPO_KWARGS`.
+    :param learning_rate: the person's learning rate (see :func:`learning_rate_schedule`: a number, or
+        ``"lin_<number>"`` to anneal it with the robot's training progress); default ``ppo_kwargs``' (3e-4),
+        or, resuming, the saved learner's.
     :param seed: seed of the learner's initial weights; default the robot model's seed. Torch's global
         RNG is left as it was.
     :param load_path: a human learner zip to resume from.
@@ -113,6 +141,7 @@ class HumanCoTraining(BaseCallback):
         n_steps: int | None = None,
         batch_size: int | None = None,
         ppo_kwargs: dict[str, Any] | None = None,
+        learning_rate: float | str | None = None,
         seed: int | None = None,
         load_path: str | Path | None = None,
         save_path: str | Path | None = None,
@@ -124,6 +153,9 @@ class HumanCoTraining(BaseCallback):
         self.n_steps = n_steps
         self.batch_size = batch_size
         self.ppo_kwargs = {**HUMAN_PPO_KWARGS, **(ppo_kwargs or {})}
+        self.learning_rate = None if learning_rate is None else learning_rate_schedule(learning_rate)
+        if self.learning_rate is not None:
+            self.ppo_kwargs["learning_rate"] = self.learning_rate
         self.seed = seed
         self.load_path = Path(load_path) if load_path is not None else None
         self.save_path = Path(save_path) if save_path is not None else None
@@ -141,6 +173,9 @@ class HumanCoTraining(BaseCallback):
             if not self.load_path.is_file():
                 raise FileNotFoundError(f"human learner file not found: {self.load_path}")
             self.human_model = PPO.load(self.load_path, env=placeholder, device="cpu")
+            if self.learning_rate is not None:
+                self.human_model.learning_rate = self.learning_rate
+                self.human_model._setup_lr_schedule()
         else:
             n_steps = self.n_steps or max(HUMAN_ROLLOUT_STEPS // placeholder.num_envs, 1)
             batch_size = self.batch_size or n_steps * placeholder.num_envs
@@ -212,6 +247,7 @@ class HumanCoTraining(BaseCallback):
         buffer = self.human_model.rollout_buffer
         last_values = th.as_tensor(self._values([t.next_observation for t in last]))
         buffer.compute_returns_and_advantage(last_values=last_values, dones=np.asarray([t.done for t in last]))
+        self.human_model._current_progress_remaining = self.model._current_progress_remaining  # its schedule's clock
         self.human_model.train()
         self.human_model.policy.set_training_mode(False)
         buffer.reset()

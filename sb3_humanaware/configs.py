@@ -67,8 +67,9 @@ _POSITIVE = frozenset({
     "anticipation_batch_size", "anticipation_windows", "utility_interval", "counterfactual_episodes",
     "success_gate_episodes", "archive_size", "buffer_size", "policy_delay", "stats_window_size", "train_freq",
 })
-#: Keys that rl_zoo3 turns from ``lin_<number>`` into a linear schedule.
-_SCHEDULES = frozenset({"learning_rate", "clip_range", "clip_range_vf"})
+#: Keys that may be ``lin_<number>`` (a linear schedule): rl_zoo3 turns the robot's into schedules, HumanAwarePPO
+#: the person's ``human_learning_rate``.
+_SCHEDULES = frozenset({"learning_rate", "clip_range", "clip_range_vf", "human_learning_rate"})
 _CLASS_ROOTS: dict[str, Any] = {"nn": th.nn, "th": th, "torch": th}
 _DOTTED = {"policy": BasePolicy, "env_wrapper": gym.Wrapper, "vec_env_wrapper": VecEnvWrapper, "callback": BaseCallback}
 _NOT_FROM_YAML = {"self", "policy", "env", "device", "verbose", "seed", "tensorboard_log", "_init_setup_model",

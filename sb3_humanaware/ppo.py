@@ -34,7 +34,9 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sb3_humanaware.anticipation import PREDICTORS, AnticipationTraining, check_foresight, make_predictor
-from sb3_humanaware.callbacks import HUMAN_PPO_KWARGS, HUMAN_ROLLOUT_STEPS, EpisodeMetrics, HumanCoTraining, placeholder_env
+from sb3_humanaware.callbacks import (
+    HUMAN_PPO_KWARGS, HUMAN_ROLLOUT_STEPS, EpisodeMetrics, HumanCoTraining, learning_rate_schedule, placeholder_env,
+)
 from sb3_humanaware.files import save_atomically
 from sb3_humanaware.normalization import RobotVecNormalize
 from sb3_humanaware.policies import HumanAwareActorCriticPolicy
@@ -120,6 +122,8 @@ class HumanAwarePPO(PPO):
         DummyVecEnv).
     :param env_kwargs: keyword arguments of ``gym.make`` when ``env`` is an id (e.g. ``preference="setting1"``).
     :param human: the person when HumanAwarePPO wraps the env itself (``"co-trained"``, ``"frozen:<path>"``, …).
+    :param human_learning_rate: the co-trained person's learning rate: a number, or ``"lin_<number>"`` to anneal it
+        with the robot's training progress (:func:`~sb3_humanaware.callbacks.learning_rate_schedule`).
     :param n_steps: steps per env per rollout; default :data:`ROLLOUT_STEPS` (4000) over the number of envs.
     The remaining parameters are PPO's (defaults: method.md §3 with SB3 minibatches).
     """
@@ -176,6 +180,7 @@ class HumanAwarePPO(PPO):
         vec_env_cls: type[DummyVecEnv | SubprocVecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
         human: str = "co-trained",
+        human_learning_rate: float | str = HUMAN_PPO_KWARGS["learning_rate"],
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -204,6 +209,7 @@ class HumanAwarePPO(PPO):
         if not isinstance(query_candidates, int) or query_candidates < 2:
             raise ValueError(f"query_candidates must be an integer >= 2 (episodes to pair), got {query_candidates!r}")
         check_rationality(rationality)
+        learning_rate_schedule(human_learning_rate)  # refuses a bad one before any env is made
         check_feedback(feedback, queries_per_update, query_budget, query_rationality, query_selection)
         self.anticipation, self.utility_enabled = anticipation, utility
         reward_mode = "estimated" if utility else "misaligned"
@@ -235,6 +241,7 @@ class HumanAwarePPO(PPO):
         self.recent_successes: list[float] = []
         self.success_gate = 0.0
         self.human_timesteps = 0
+        self.human_learning_rate = human_learning_rate
         if self.env is not None and _init_setup_model:  # (load() restores these from the file instead)
             self._read_env(self.env, reward_mode)
         if _init_setup_model:
@@ -293,7 +300,8 @@ class HumanAwarePPO(PPO):
                     th.manual_seed(self.seed + 1)
                 self.human_learner = PPO(
                     self.human_spec["policy_class"], placeholder, n_steps=n_steps, batch_size=n_steps * self.n_envs,
-                    policy_kwargs=self.human_spec["policy_kwargs"], device="cpu", **HUMAN_PPO_KWARGS,
+                    policy_kwargs=self.human_spec["policy_kwargs"], device="cpu",
+                    **{**HUMAN_PPO_KWARGS, "learning_rate": learning_rate_schedule(self.human_learning_rate)},
                 )
             self.human_learner.num_timesteps = self.human_timesteps
             self.human_learner.set_logger(Logger(folder=None, output_formats=[]))

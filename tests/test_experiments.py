@@ -83,6 +83,13 @@ def test_values_are_checked_against_the_constructor_types(algo):
             validate_entry(algo, {**entry, key: bad})
 
 
+def test_the_persons_learning_rate_may_be_a_linear_schedule_in_a_config():
+    entry = load_entry("humanaware_ppo", ENV)
+    validate_entry("humanaware_ppo", {**entry, "human_learning_rate": "lin_3e-4", "learning_rate": "lin_3e-4"})
+    with pytest.raises(ConfigError, match="bad value 'lin_fast' for human_learning_rate; allowed: a number or lin_"):
+        validate_entry("humanaware_ppo", {**entry, "human_learning_rate": "lin_fast"})
+
+
 def test_mean_ci_uses_student_t():
     mean, half = mean_ci([1.0, 2.0, 3.0])
     assert mean == 2.0 and half == pytest.approx(4.303 * 1.0 / np.sqrt(3), rel=1e-3)

@@ -57,7 +57,8 @@ def test_wrong_envs_and_settings_get_clear_messages():
                             ({"feedback": "both", "queries_per_update": -2}, "queries_per_update"),
                             ({"query_rationality": -1.0}, "query_rationality"), ({"rationality": "high"}, "rationality"),
                             ({"merge": "rowwise"}, "merge"), ({"query_selection": "volume"}, "query_selection"),
-                            ({"preference_max_spread": 0.0}, "preference_max_spread")):
+                            ({"preference_max_spread": 0.0}, "preference_max_spread"),
+                            ({"human_learning_rate": "cos_3e-4"}, "lin_<number>")):
         with pytest.raises(ValueError, match=message):
             HumanAwarePPO("MlpPolicy", FAKE_ID, n_envs=1, **kwargs)
     model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL)
@@ -202,7 +203,8 @@ def test_ppo_gradients_do_not_change_the_predictor():
 
 
 def test_save_load_keeps_predictor_posterior_human_and_counters_and_continues(tmp_path):
-    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0, merge_ratio=0.1, foresight=8)
+    model = HumanAwarePPO("MlpPolicy", _vec(), **SMALL, seed=0, merge_ratio=0.1, foresight=8,
+                          human_learning_rate="lin_1e-3")
     model.learn(1200)
     model.save(tmp_path / "model.zip")
     env = _vec(seed=9)
@@ -215,6 +217,8 @@ def test_save_load_keeps_predictor_posterior_human_and_counters_and_continues(tm
     assert loaded.utility.n_updates == model.utility.n_updates
     assert loaded.human_timesteps == model.human_learner.num_timesteps == 1200
     assert loaded.merge_ratio == 0.1 and loaded.policy.features_extractor.foresight == 8
+    for learner in (model.human_learner, loaded.human_learner):  # the person's annealed learning rate
+        assert learner.lr_schedule(1.0) == pytest.approx(1e-3) and learner.lr_schedule(0.25) == pytest.approx(2.5e-4)
     for p, q in zip(model.human_learner.policy.parameters(), loaded.human_learner.policy.parameters()):
         th.testing.assert_close(p, q, rtol=0, atol=0)
     standalone = HumanAwarePPO.load(tmp_path / "model.zip")  # predict() needs no env

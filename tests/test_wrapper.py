@@ -343,6 +343,41 @@ def test_human_learner_saves_resumes_and_serves_as_a_frozen_human(tmp_path):
     frozen.step(frozen.action_space.sample())
 
 
+class PersonLearningRates(BaseCallback):
+    """After each of the person's updates: the robot's progress remaining and the person's actor learning rate."""
+
+    def __init__(self, human: HumanCoTraining) -> None:
+        super().__init__()
+        self.human, self.updates, self.rates = human, 0, []
+
+    def _on_step(self) -> bool:
+        learner = self.human.human_model
+        if learner._n_updates != self.updates:
+            self.updates = learner._n_updates
+            self.rates.append((self.model._current_progress_remaining, learner.policy.optimizer.param_groups[0]["lr"]))
+        return True
+
+
+def test_the_persons_learning_rate_anneals_with_the_robots_progress_and_a_bad_one_is_refused():
+    model = PPO("MlpPolicy", make_vec_env(make_fake, n_envs=2, seed=0), n_steps=32, batch_size=64, n_epochs=1, seed=0)
+    human = HumanCoTraining(n_steps=64, learning_rate="lin_1e-3")
+    rates = PersonLearningRates(human)
+    model.learn(640, callback=[human, rates])
+    assert len(rates.rates) == 5
+    for progress, rate in rates.rates:
+        assert rate == pytest.approx(1e-3 * progress)
+    assert [rate for _, rate in rates.rates] == sorted((rate for _, rate in rates.rates), reverse=True)
+    assert rates.rates[-1][1] < 3e-4  # the robot's progress, not the person's own step count (never advanced)
+    constant = HumanCoTraining(n_steps=64)  # the default stays the method's constant 3e-4
+    constant_rates = PersonLearningRates(constant)
+    PPO("MlpPolicy", make_vec_env(make_fake, n_envs=2, seed=0), n_steps=32, batch_size=64, n_epochs=1,
+        seed=0).learn(256, callback=[constant, constant_rates])
+    assert [rate for _, rate in constant_rates.rates] == [3e-4, 3e-4]
+    for bad in ("cos_1e-3", "lin_fast", "lin_-1", -1e-3, True):
+        with pytest.raises(ValueError, match="lin_<number>"):
+            HumanCoTraining(learning_rate=bad)
+
+
 @pytest.mark.parametrize("algo", [PPO, TD3])
 def test_robot_algorithms_train_with_a_co_trained_human_on_the_real_env(algo):
     env = HumanInTheLoop(gym.make("humanaware/FeedingSawyer-v0", preference="setting1"), human="co-trained")

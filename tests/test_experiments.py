@@ -83,6 +83,17 @@ def test_values_are_checked_against_the_constructor_types(algo):
             validate_entry(algo, {**entry, key: bad})
 
 
+@pytest.mark.parametrize("preset", [None, "paper"])
+def test_the_method_and_its_ppo_baselines_share_their_ppo_settings(preset):
+    keys = ("n_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda",
+            "clip_range", "ent_coef", "normalize", "env_kwargs")
+    for env in (ENV, "humanaware/DrinkingSawyer-v0", "humanaware/BedBathingSawyer-v0"):
+        ppo, coopt, method = ({key: load_entry(algo, env, preset).get(key) for key in keys}
+                              for algo in ("ppo", "ppo_coopt", "humanaware_ppo"))
+        assert ppo == coopt == method, env
+        assert ppo["learning_rate"] == ("lin_3e-4" if preset is None else 3e-4)
+
+
 def test_the_persons_learning_rate_may_be_a_linear_schedule_in_a_config():
     entry = load_entry("humanaware_ppo", ENV)
     validate_entry("humanaware_ppo", {**entry, "human_learning_rate": "lin_3e-4", "learning_rate": "lin_3e-4"})

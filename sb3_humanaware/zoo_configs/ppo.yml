@@ -8,7 +8,9 @@ default: &defaults
   n_steps: 2000  # per env: 4000 steps per rollout in all, as method.md §3
   batch_size: 250
   n_epochs: 10
-  learning_rate: !!float 3e-4
+  # annealed linearly to 0 over n_timesteps since 0.6.0 (rl-zoo's lin_ schedule; the 1M preset study in
+  # docs/benchmarks.md): the same PPO settings in ppo, ppo_coopt and humanaware_ppo, so that they compare fairly
+  learning_rate: lin_3e-4
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2

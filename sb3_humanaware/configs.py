@@ -36,6 +36,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from sb3_humanaware.callbacks import learning_rate_schedule
 from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.ppo import HumanAwarePPO
 
@@ -332,11 +333,11 @@ def _is_number(test: Callable[[Any], bool]) -> Callable[[Any], bool]:
 
 
 def _is_schedule(value: str) -> bool:
-    kind, _, number = value.partition("_")
     try:
-        return kind == "lin" and float(number) >= 0
+        learning_rate_schedule(value)
     except ValueError:
         return False
+    return True
 
 
 def _matches(value: Any, hint: Any) -> bool:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
@@ -152,6 +153,7 @@ def benchmark_module(name: str):
     """A script of benchmarks/ as a module."""
     spec = importlib.util.spec_from_file_location(name, Path(__file__).parents[1] / "benchmarks" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -199,6 +201,18 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     report = capsys.readouterr().out.strip().splitlines()
     assert report[4].startswith("| ppo, FeedingSawyer-v0, setting1, seed 0 | 600 |")  # the final model's steps
     assert report[-1].startswith("| ppo, FeedingSawyer-v0, setting1, seed 0 |") and report[-1].count("|") == 10
+    failure_modes = benchmark_module("failure_modes")
+    episodes = failure_modes.run_episodes(folder, episodes=2, seed=2000)
+    assert [row.seed for row in episodes] == [2000, 2001]
+    assert all(row.success == (row.delivered >= 6) and 0 <= row.delivered + row.spilled <= 8 and row.closest < 1.0
+               for row in episodes)
+    failure_modes.main([str(folder), "--episodes", "2"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "humanaware/FeedingSawyer-v0, setting1, 2 episodes from seed 2000, sampled actions"
+    assert lines[4].startswith("| ppo seed 0 |") and lines[5].startswith("| scripted robot, person still | 1.00 | 0 |")
+    assert lines[-1].startswith("failed by every run and the scripted robot: ")
+    with pytest.raises(ValueError, match="no food or water particles: failure modes cover the Feeding and Drinking"):
+        failure_modes.check_delivery(gym.make("humanaware/BedBathingSawyer-v0"), "humanaware/BedBathingSawyer-v0")
     cli.main(["eval", str(folder), "--episodes", "1", "--replace"])
     capsys.readouterr()
     with pytest.raises(SystemExit, match="cannot share a table: .*trained (600|400) steps.*trained (600|400) steps"):

@@ -22,8 +22,8 @@ import gymnasium as gym
 import numpy as np
 
 from humanaware_envs.scripted import scripted_robot
-from sb3_humanaware.evaluation import evaluation_env, markdown_table
-from sb3_humanaware.runs import load_run_model, read_spec, run_human, run_statistics
+from sb3_humanaware.evaluation import markdown_table
+from sb3_humanaware.runs import read_spec, run_evaluation_env
 
 
 @dataclass(frozen=True)
@@ -65,9 +65,7 @@ def check_delivery(env: gym.Env, env_id: str) -> None:
 
 def run_episodes(folder: Path, episodes: int, seed: int) -> list[Episode]:
     """The run's final model with its co-trained person, sampled actions, seeds ``seed`` … ``seed + episodes - 1``."""
-    spec = read_spec(folder)
-    model = load_run_model(folder)
-    env = evaluation_env(spec.env, spec.setting, model, run_human(folder, model, "co-trained"), run_statistics(folder))
+    spec, model, env = run_evaluation_env(folder)
     check_delivery(env, spec.env)
     rows = [play(env, lambda observation: model.predict(observation, deterministic=False)[0], episode_seed)
             for episode_seed in range(seed, seed + episodes)]

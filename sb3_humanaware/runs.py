@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import yaml
 from humanaware_envs.multiagent import parallel_env
@@ -281,14 +282,20 @@ def run_human(folder: Path, model: Any, human: str) -> Any:
     raise FileNotFoundError(f"{folder} has no co-trained person (no human.zip); choose --human scripted|still|frozen:<path>")
 
 
+def run_evaluation_env(folder: Path, human: str = "co-trained") -> tuple[RunSpec, Any, gym.Env]:
+    """The run's spec, its final model and the env to evaluate it in: its person, its frozen statistics."""
+    spec = read_spec(folder)
+    model = load_run_model(folder)
+    return spec, model, evaluation_env(spec.env, spec.setting, model, run_human(folder, model, human),
+                                       run_statistics(folder))
+
+
 def evaluate_run(folder: str | Path, episodes: int = 20, human: str = "co-trained", seed: int = 1000,
                  deterministic: bool = False, name: str = "eval") -> dict[str, Any]:
     """Evaluate a run's final model; write ``<name>.json`` and ``<name>_episodes.csv`` into the run folder
     (``eval``: the run's own evaluation, which ``table`` reads; see :func:`evaluation_name` for others)."""
     folder = Path(folder)
-    spec = read_spec(folder)
-    model = load_run_model(folder)
-    env = evaluation_env(spec.env, spec.setting, model, run_human(folder, model, human), run_statistics(folder))
+    spec, model, env = run_evaluation_env(folder, human)
     rows = evaluate(model, env, episodes=episodes, seed=seed, deterministic=deterministic)
     protocol = evaluation_protocol(env, human, episodes, deterministic)
     env.close()

@@ -43,6 +43,8 @@ CANDIDATES: dict[str, list[str]] = {
     # the learning rate annealed linearly to 0 at the budget's end (rl_zoo3's lin_ schedule; resumed runs keep it)
     "normalize_lin": ["normalize:True", "learning_rate:lin_3e-4"],
     "normalize_lin_wide": ["normalize:True", "learning_rate:lin_3e-4", WIDE],
+    # an entropy bonus against the starts where the arm must change configuration (failure_modes.py)
+    "normalize_lin_ent": ["normalize:True", "learning_rate:lin_3e-4", "ent_coef:0.01"],
     # and the person's learning rate annealed with the robot's progress (HumanCoTraining(learning_rate=...))
     "normalize_lin_person_lin": ["normalize:True", "learning_rate:lin_3e-4",
                                  "callback:[{'sb3_humanaware.callbacks.HumanCoTraining': {'learning_rate': 'lin_3e-4'}}, "

@@ -99,6 +99,15 @@ LEVERS: dict[str, Lever] = {
         Version(),
         Version(setup=_food_dynamics(contactProcessingThreshold=0.0)),
     ),
+    "placement_pool": Lever(
+        "robot base and arm start drawn from the precomputed pool (envs/data/placements.npz) instead of "
+        "Assistive Gym's scored search at every reset (placement='search')",
+        ("humanaware/FeedingSawyer-v0", "humanaware/FeedingPR2-v0", "humanaware/FeedingBaxter-v0",
+         "humanaware/FeedingPanda-v0", "humanaware/FeedingJaco-v0", "humanaware/BedBathingSawyer-v0",
+         "humanaware/DrinkingSawyer-v0"),
+        Version(kwargs={"placement": "search"}),
+        Version(),
+    ),
     "drinking_single_substep": Lever(
         "Drinking: PyBullet numSubSteps 4 -> 0 (one 0.02 s solve per stepSimulation), motor gain 0.005 -> 0.02",
         ("humanaware/DrinkingJaco-v0", "humanaware/DrinkingPanda-v0"),

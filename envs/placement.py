@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -61,6 +62,11 @@ def _load_pool() -> dict[str, np.ndarray]:
         return {k: data[k] for k in data.files}
 
 
+def pool_digest() -> str:
+    """A short fingerprint of the placement pool: runs record it, so that none resumes on other starts."""
+    return hashlib.sha256(POOL_FILE.read_bytes()).hexdigest()[:16] if POOL_FILE.exists() else "none"
+
+
 def placement_for(env: "AssistiveEnv", rng: np.random.Generator, search: bool = False) -> Placement:
     """A base placement for the env's current person: from the pool, or searched live."""
     rows = _load_pool().get(pool_key(env.task, env.robot_name, env.human.gender))
@@ -89,13 +95,25 @@ def _reached(env: "AssistiveEnv", pos: np.ndarray, orn: np.ndarray | None) -> bo
 
 
 def _solve(env: "AssistiveEnv", rng: np.random.Generator, pos: np.ndarray, orn: np.ndarray | None) -> tuple[np.ndarray, bool]:
-    """IK from a random start towards a random rest pose (a random restart)."""
+    """One IK attempt from the arm's current configuration towards a random rest pose; the arm stays there."""
     robot = env.robot
     lower, upper = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
-    robot.set_arm(rng.uniform(lower, upper))
     q = robot.ik(pos, orn, rest=rng.uniform(lower, upper))
     robot.set_arm(q)
     return q, _reached(env, pos, orn)
+
+
+def _solve_from_random(env: "AssistiveEnv", rng: np.random.Generator, pos: np.ndarray, orn: np.ndarray | None) -> tuple[np.ndarray, bool]:
+    """A random restart: :func:`_solve` from a configuration drawn inside the joint limits."""
+    robot = env.robot
+    robot.set_arm(rng.uniform(np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)))
+    return _solve(env, rng, pos, orn)
+
+
+def home_angles(env: "AssistiveEnv") -> np.ndarray:
+    """The task arm before each candidate's IK: its spec's home pose (Assistive Gym's ``reset_joints``), else zeros."""
+    home = env.robot.spec.arms[env.robot.side].home_pose
+    return np.asarray(home if home is not None else np.zeros(len(env.robot.arm_joints)), float)
 
 
 def _in_collision(env: "AssistiveEnv") -> bool:
@@ -125,6 +143,9 @@ def search_placement(env: "AssistiveEnv", rng: np.random.Generator, candidates: 
         orn = np.array(p.getQuaternionFromEuler((0, 0, rng.uniform(-np.pi / 6, np.pi / 6))))
         robot.set_base_pose(pos, orn)
         robot.prepare()
+        robot.set_arm(home_angles(env))
+        # Each goal's IK starts where the previous one left the arm, as in Assistive Gym: the
+        # mouth must be reachable from the start configuration, not just from somewhere.
         solutions = [_solve(env, rng, g_pos, g_orn) for g_pos, g_orn in start_goals]
         q_first = solutions[0][0]
         if fallback is None:
@@ -155,7 +176,7 @@ def _wheelchair_mount(env: "AssistiveEnv", rng: np.random.Generator, goal: tuple
     robot.prepare()
     q_best = None
     for _ in range(WHEELCHAIR_RESTARTS):
-        q, ok = _solve(env, rng, *goal)
+        q, ok = _solve_from_random(env, rng, *goal)
         q_best = q if q_best is None else q_best
         if ok and not _in_collision(env):
             return Placement(pos, orn, q)
@@ -188,7 +209,7 @@ def main() -> None:
     from humanaware_envs.registration import ROBOTS, TASK_ENTRY_POINTS
 
     parser = argparse.ArgumentParser(description="Precompute the robot base placement pool.")
-    parser.add_argument("--per-gender", type=int, default=64)
+    parser.add_argument("--per-gender", type=int, default=256)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--tasks", nargs="+", default=list(TASK_ENTRY_POINTS), choices=list(TASK_ENTRY_POINTS))
     parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=list(ROBOTS))

@@ -4,6 +4,7 @@ Layout (``runs/`` by default)::
 
     <runs>/<name>/<env-name>/<setting>/seed<k>/
         run.json        what was asked: name, algo, env, setting, seed, timesteps, params (written first)
+        environment.json  the placement pool's fingerprint the run started on (its episodes' starts)
         config.yml      the single hyperparameter entry handed to rl_zoo3 (safe YAML)
         human.zip       the co-trained person of PPO/TD3 baselines (HumanAwarePPO keeps it in its zip)
         zoo/<algo>/<env-name>_<i>/   rl_zoo3's own run folder(s) (one per start): its logs, the final
@@ -17,7 +18,8 @@ Layout (``runs/`` by default)::
 steps. Trained again with the same arguments, an unfinished run resumes from its latest readable checkpoint
 (robot, person and VecNormalize statistics together); a run with other arguments is refused once it has
 trained anything, and so is a resumption whose config now gives other settings than the run started with
-(an upgrade that changed a packaged preset, an edited YAML file). MADDPG, trained outside rl_zoo3, has no
+(an upgrade that changed a packaged preset, an edited YAML file) or whose env now draws its starts from another
+placement pool (an upgrade that rebuilt it; runs begun before 0.7.0 recorded none). MADDPG, trained outside rl_zoo3, has no
 checkpoints.
 """
 from __future__ import annotations
@@ -35,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 import yaml
 from humanaware_envs.multiagent import parallel_env
+from humanaware_envs.placement import pool_digest
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -47,6 +50,9 @@ from sb3_humanaware.evaluation import (
 from sb3_humanaware.files import save_atomically, write_atomically
 from sb3_humanaware.maddpg import MADDPG
 from sb3_humanaware.normalization import load_statistics, statistics_beside
+
+
+ENVIRONMENT_FILE = "environment.json"
 
 
 @dataclass(frozen=True)
@@ -142,7 +148,10 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
     done = (folder / "run.json").is_file() and finished(folder)
     if not done and (folder / "config.yml").is_file() and _trained_anything(folder):
         _check_same_settings(folder, spec, entry)
+        _check_same_environment(folder)
     write_atomically(folder / "run.json", json.dumps(asdict(spec), indent=2))
+    if not (folder / ENVIRONMENT_FILE).is_file():
+        write_atomically(folder / ENVIRONMENT_FILE, json.dumps({"placement_pool": pool_digest()}, indent=2))
     if done:
         return folder
     checkpoint = latest_checkpoint(folder) if spec.algo != "maddpg" else None
@@ -213,6 +222,19 @@ def _check_same_settings(folder: Path, spec: RunSpec, entry: dict[str, Any]) -> 
             f"{now.get(changed[0])!r} now): finish it with the settings it started with (the version of "
             "sb3-humanaware, or the config file, that started it), or start a new run with another --name or --runs"
         )
+
+
+def _check_same_environment(folder: Path) -> None:
+    """Refuse to resume a run on another placement pool than it started on: its episodes would mix two
+    distributions of starts."""
+    path = folder / ENVIRONMENT_FILE
+    started = json.loads(path.read_text()).get("placement_pool") if path.is_file() else None
+    if started != pool_digest():
+        then = f"pool {started}" if started else f"a pool from before 0.7.0 (no {ENVIRONMENT_FILE})"
+        raise ConfigError(
+            f"{folder} started on {then}; this sb3-humanaware draws its robot starts from pool {pool_digest()} "
+            "(envs/data/placements.npz): finish it with the version that started it, or start a new run with "
+            "another --name or --runs")
 
 
 def _point_human_callbacks(entry: dict[str, Any], human_path: Path, resume: Path | None) -> None:

@@ -14,6 +14,7 @@ import pytest
 import torch as th
 import yaml
 from fake_env import one_torch_thread  # noqa: F401
+from humanaware_envs.placement import pool_digest
 from humanaware_envs.registration import ENV_IDS
 
 from sb3_humanaware import HumanAwarePPO, __version__, cli, plots, zoo
@@ -365,6 +366,27 @@ def test_training_curve_is_the_trailing_mean_of_the_last_window_episodes(tmp_pat
     assert plots.training_curve(tmp_path, "success", window=4)[1][-1] == 0.5
     assert recent_training(tmp_path, last=4) == {"timesteps": 450.0, "human_reward": 3.5, "success": 0.5, "episodes": 4.0}
     assert recent_training(tmp_path / "tb") == {"episodes": 0.0}  # no episodes.csv below it
+
+
+def test_a_run_is_not_resumed_on_another_placement_pool(tmp_path):
+    """A run records the pool its starts came from; resuming it on another one (an upgrade that rebuilt the pool,
+    or a run begun before 0.7.0, which recorded none) is refused before anything is written."""
+    spec = RunSpec(algo="ppo", env="humanaware/FeedingSawyer-v0", setting="setting1", seed=0, timesteps=400,
+                   params={"n_steps": 100, "batch_size": 100, "n_epochs": 1})
+    folder = train_run(spec, tmp_path, save_freq=200, progress=False)
+    final_model(folder).unlink()
+    recorded = folder / "environment.json"
+    assert json.loads(recorded.read_text()) == {"placement_pool": pool_digest()}
+    recorded.write_text(json.dumps({"placement_pool": "0123456789abcdef"}))
+    with pytest.raises(ConfigError, match=r"started on pool 0123456789abcdef; .* from pool [0-9a-f]{16}"):
+        train_run(spec, tmp_path, save_freq=200, progress=False)
+    recorded.unlink()
+    with pytest.raises(ConfigError, match=r"a pool from before 0.7.0 \(no environment.json\)"):
+        train_run(spec, tmp_path, save_freq=200, progress=False)
+    assert not recorded.exists() and final_model(folder) is None
+    recorded.write_text(json.dumps({"placement_pool": pool_digest()}))
+    train_run(spec, tmp_path, save_freq=200, progress=False)
+    assert saved_steps(final_model(folder)) == 400
 
 
 def test_a_run_is_not_resumed_with_settings_other_than_those_it_started_with(tmp_path):

@@ -72,6 +72,9 @@ class ArmSpec:
     wheelchair_mount_offset: Vec3 | None = None  # base position relative to the wheelchair
     wheelchair_mount_yaw: float = 0.0
     tuck_pose: tuple[float, ...] | None = None  # angles when this arm is idle (two-armed robots)
+    # where the placement search starts each candidate's IK (Assistive Gym's reset_joints: zeros, or the
+    # tuck of two-armed robots); None: zeros
+    home_pose: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -133,9 +136,9 @@ def _two_arms(arm_rows: Sequence[Row], gripper_rows: Sequence[Row], ee: str, too
     left = mirror(list(arm_rows) + list(gripper_rows), negated)
     n = len(arm_rows)
     arms = {
-        "right": _arm(arm_rows, gripper_rows, ee, tool, tuck_pose=tuck, **settings),
-        "left": _arm(left[:n], left[n:], _rename(ee), _rename(tool),
-                     tuck_pose=mirror_pose(arm_rows, tuck, negated), **settings),
+        "right": _arm(arm_rows, gripper_rows, ee, tool, tuck_pose=tuck, home_pose=tuck, **settings),
+        "left": _arm(left[:n], left[n:], _rename(ee), _rename(tool), tuck_pose=mirror_pose(arm_rows, tuck, negated),
+                     home_pose=mirror_pose(arm_rows, tuck, negated), **settings),
     }
     return arms, list(arm_rows) + list(gripper_rows) + left
 
@@ -416,6 +419,9 @@ def _pr2() -> RobotSpec:
 # Valid candidates: about 22 % (Feeding), 30 % (Drinking), 42 % (Bed Bathing).
 PANDA_TOC = _per_task((0.45, 0.3, SAWYER_HEIGHT), (0.45, 0.2, SAWYER_HEIGHT), (0.05, 0.55, SAWYER_HEIGHT))
 PANDA_ORIENTATION = {**RETHINK_ORIENTATION, "feeding": (-PI / 2, 0.0, -PI / 2)}
+# Home for the placement search: Panda's ready pose. Zeros (Sawyer's home) holds joint 4 at its limit with
+# the arm stretched, where the IK stays: no placement from it reached the mouth (scripted feeder 0 of 20).
+PANDA_READY = (0.0, -PI / 4, 0.0, -3 * PI / 4, 0.0, PI / 2, PI / 4)
 PANDA_BIG = dict(effort=87, velocity=2.3925)
 PANDA_SMALL = dict(effort=12, velocity=2.871)
 PANDA_ARM = [
@@ -458,7 +464,8 @@ def _panda() -> RobotSpec:
                gripper_opening=_per_task((0.0, 0.0), (0.025, 0.025), (0.0125, 0.0125)),
                task_orientation=PANDA_ORIENTATION,
                toc_base_offset=PANDA_TOC,
-               wheelchair_mounted=NOT_MOUNTED)
+               wheelchair_mounted=NOT_MOUNTED,
+               home_pose=PANDA_READY)
     return _robot("panda", root, PANDA_ARM + PANDA_HAND, {"right": arm, "left": arm}, (0.9, 0.9, 0.9, 1.0))
 
 

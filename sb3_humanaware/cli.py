@@ -17,7 +17,7 @@ from sb3_humanaware.configs import ALGORITHMS, ConfigError, parse_pairs
 from sb3_humanaware.evaluation import describe_protocol, summary_markdown
 from sb3_humanaware.files import write_atomically
 from sb3_humanaware.runs import (
-    RunSpec, evaluate_run, evaluation_name, load_run_model, read_spec, run_human, run_statistics, train_run,
+    RunSpec, evaluate_run, evaluation_name, read_spec, run_evaluation_env, train_run,
 )
 
 PARAMS_HELP = ("hyperparameter overrides, values as Python literals (merge_ratio:0.1 utility:False net:[64,64]) or bare "
@@ -118,10 +118,11 @@ def _plot(args: argparse.Namespace) -> None:
 def _video(args: argparse.Namespace) -> None:
     from sb3_humanaware.videos import record
 
-    spec = read_spec(args.run)
-    model = load_run_model(Path(args.run))
-    print(record(model, spec.env, spec.setting, run_human(Path(args.run), model, args.human), args.out,
-                 episodes=args.episodes, seed=args.seed, statistics=run_statistics(Path(args.run))))
+    _, model, env = run_evaluation_env(Path(args.run), args.human, render_mode="rgb_array")
+    try:
+        print(record(model, env, args.out, episodes=args.episodes, seed=args.seed))
+    finally:
+        env.close()
 
 
 def _sweep(args: argparse.Namespace) -> None:

@@ -304,12 +304,13 @@ def run_human(folder: Path, model: Any, human: str) -> Any:
     raise FileNotFoundError(f"{folder} has no co-trained person (no human.zip); choose --human scripted|still|frozen:<path>")
 
 
-def run_evaluation_env(folder: Path, human: str = "co-trained") -> tuple[RunSpec, Any, gym.Env]:
-    """The run's spec, its final model and the env to evaluate it in: its person, its frozen statistics."""
+def run_evaluation_env(folder: Path, human: str = "co-trained", **env_kwargs: Any) -> tuple[RunSpec, Any, gym.Env]:
+    """The run's spec, its final model and the env to evaluate it in: its person, its frozen statistics
+    (``env_kwargs`` go to ``gym.make``, e.g. ``render_mode="rgb_array"``)."""
     spec = read_spec(folder)
     model = load_run_model(folder)
     return spec, model, evaluation_env(spec.env, spec.setting, model, run_human(folder, model, human),
-                                       run_statistics(folder))
+                                       run_statistics(folder), **env_kwargs)
 
 
 def evaluate_run(folder: str | Path, episodes: int = 20, human: str = "co-trained", seed: int = 1000,

@@ -70,15 +70,15 @@ def test_truncation_comes_from_the_time_limit():
     env.close()
 
 
-@pytest.mark.parametrize("env_id", [
-    "humanaware/FeedingSawyer-v0",
-    "humanaware/DrinkingPR2-v0",
-    "humanaware/BedBathingSawyer-v0",
-    pytest.param("humanaware/BedBathingBaxter-v0", marks=pytest.mark.xfail(
-        reason="known: after other episodes, Bed Bathing with Baxter differs by ~1e-7 "
-               "(PyBullet solver state that no API resets); see docs/environments.md", strict=False)),
+@pytest.mark.parametrize("env_id, history_seed, seed", [
+    ("humanaware/FeedingSawyer-v0", 99, 7),
+    ("humanaware/DrinkingPR2-v0", 99, 7),
+    ("humanaware/BedBathingSawyer-v0", 99, 7),
+    pytest.param("humanaware/BedBathingBaxter-v0", 1, 2, marks=pytest.mark.xfail(
+        reason="known: after other episodes, Bed Bathing with Baxter can differ (seed 2 after seed 1; not 7 after "
+               "99) by PyBullet solver state that no API resets; see docs/environments.md", strict=True)),
 ])
-def test_seeded_episodes_are_identical(env_id):
+def test_seeded_episodes_are_identical(env_id, history_seed, seed):
     """Same seed, same actions -> same trajectory, whatever the env did before."""
     def rollout(env, seed):
         obs, _ = env.reset(seed=seed)
@@ -92,8 +92,8 @@ def test_seeded_episodes_are_identical(env_id):
 
     fresh = gym.make(env_id)
     used = gym.make(env_id)
-    rollout(used, 99)  # some history first
-    for a, b in zip(rollout(fresh, 7), rollout(used, 7)):
+    rollout(used, history_seed)  # some history first
+    for a, b in zip(rollout(fresh, seed), rollout(used, seed)):
         np.testing.assert_array_equal(a, b)
     fresh.close()
     used.close()

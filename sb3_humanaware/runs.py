@@ -150,7 +150,7 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
         _check_same_settings(folder, spec, entry)
         _check_same_environment(folder)
     write_atomically(folder / "run.json", json.dumps(asdict(spec), indent=2))
-    if not (folder / ENVIRONMENT_FILE).is_file():
+    if not _trained_anything(folder):  # this start is the run's first: record its pool (not a finished old run's)
         write_atomically(folder / ENVIRONMENT_FILE, json.dumps({"placement_pool": pool_digest()}, indent=2))
     if done:
         return folder

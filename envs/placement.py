@@ -1,6 +1,6 @@
 """Robot base placement: Assistive Gym's reachability-scored search, and a pool of its results.
 
-Assistive Gym samples 50 base poses at every reset and keeps the one from which
+Assistive Gym samples 50 base poses at every reset (more while none is valid) and keeps the one from which
 the most task goals are reachable by IK (ties broken by a joint-limit-weighted
 kinematic isotropy, JLWKI), rejecting poses in collision.  That search costs
 0.7–2.9 s per reset.  Here the same search is run offline for many episodes and
@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import functools
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -129,8 +130,15 @@ def _in_collision(env: "AssistiveEnv") -> bool:
     return False
 
 
-def search_placement(env: "AssistiveEnv", rng: np.random.Generator, candidates: int = CANDIDATES) -> Placement:
-    """Assistive Gym's scored base-pose search (or the wheelchair mount for Jaco)."""
+def search_placement(env: "AssistiveEnv", rng: np.random.Generator, candidates: int = CANDIDATES,
+                     max_candidates: int | None = None) -> Placement:
+    """Assistive Gym's scored base-pose search (or the wheelchair mount for Jaco).
+
+    Scores ``candidates`` random base poses and, as ``position_robot_toc``, goes on sampling while
+    none is valid (all start goals reached, no collision); after ``max_candidates`` (10 × ``candidates``
+    by default) it keeps the first one, with a warning, where the reference would loop for ever.
+    """
+    max_candidates = 10 * candidates if max_candidates is None else max_candidates
     robot = env.robot
     arm = robot.spec.arms[robot.side]
     start_goals, extra_goals = env.placement_goals()
@@ -138,7 +146,9 @@ def search_placement(env: "AssistiveEnv", rng: np.random.Generator, candidates: 
         return _wheelchair_mount(env, rng, start_goals[0])
     best: tuple[tuple[int, float], Placement] | None = None
     fallback: Placement | None = None
-    for _ in range(candidates):
+    tried = 0
+    while tried < candidates or (best is None and tried < max_candidates):
+        tried += 1
         pos = SEARCH_ORIGIN + np.asarray(arm.toc_base_offset[env.task]) + [rng.uniform(-0.5, 0), rng.uniform(-0.5, 0.5), 0]
         orn = np.array(p.getQuaternionFromEuler((0, 0, rng.uniform(-np.pi / 6, np.pi / 6))))
         robot.set_base_pose(pos, orn)
@@ -162,6 +172,8 @@ def search_placement(env: "AssistiveEnv", rng: np.random.Generator, candidates: 
             best = (score, Placement(pos, orn, q_first))
     if best is not None:
         return best[1]
+    warnings.warn(f"no valid base placement for {env.task} {env.robot_name} in {tried} candidates "
+                  "(start goals unreachable or in collision); keeping the first candidate", RuntimeWarning, stacklevel=2)
     assert fallback is not None
     return fallback
 

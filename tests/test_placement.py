@@ -25,11 +25,12 @@ def test_search_chains_each_candidates_ik_from_the_home_pose(robot, monkeypatch)
         return solutions[-1]
 
     monkeypatch.setattr(robot_body, "ik", spy)
+    tried = _count_candidates(env, monkeypatch)
     placement.search_placement(env, np.random.default_rng(0), candidates=4)
     env.close()
     home = placement.home_angles(env)
     first_of_candidate = [i for i, q in enumerate(starts) if np.allclose(q, home, atol=1e-9)]
-    assert first_of_candidate[0] == 0 and len(first_of_candidate) == 4, "each of the 4 candidates starts at home"
+    assert first_of_candidate[0] == 0 and len(first_of_candidate) == len(tried) >= 4, "each candidate starts at home"
     chained = [i for i in range(1, len(starts)) if i not in first_of_candidate]
     assert chained, "Feeding has more than one goal per candidate"
     for i in chained:
@@ -45,3 +46,48 @@ def test_scripted_feeder_solves_every_start(mode):
     results = {seed: run_episode(env, seed=seed)["success"] for seed in range(2000, 2012)}
     env.close()
     assert all(results.values()), results
+
+
+def _count_candidates(env, monkeypatch) -> list[np.ndarray]:
+    """Record each base position the search tries."""
+    tried = []
+    real = env.robot.set_base_pose
+
+    def spy(pos, orn):
+        tried.append(np.asarray(pos, float).copy())
+        return real(pos, orn)
+
+    monkeypatch.setattr(env.robot, "set_base_pose", spy)
+    return tried
+
+
+def test_search_goes_on_sampling_until_a_candidate_is_valid(monkeypatch):
+    """As ``position_robot_toc`` (``while iteration < attempts or best_position is None``): with the
+    first 6 collision checks failing, a 4-candidate search goes on until one passes, and keeps that one."""
+    env = gym.make("humanaware/FeedingSawyer-v0", placement="search").unwrapped
+    env.reset(seed=0)
+    tried = _count_candidates(env, monkeypatch)
+    checks = []
+    real_check = placement._in_collision
+
+    def fails_six_times(e) -> bool:
+        checks.append(e)
+        return len(checks) <= 6 or real_check(e)
+
+    monkeypatch.setattr(placement, "_in_collision", fails_six_times)
+    result = placement.search_placement(env, np.random.default_rng(0), candidates=4)
+    env.close()
+    assert len(checks) >= 7 and len(tried) > 4
+    np.testing.assert_allclose(result.base_position, tried[-1])
+
+
+def test_search_without_a_valid_candidate_warns_and_keeps_the_first(monkeypatch):
+    env = gym.make("humanaware/FeedingSawyer-v0", placement="search").unwrapped
+    env.reset(seed=0)
+    tried = _count_candidates(env, monkeypatch)
+    monkeypatch.setattr(placement, "_in_collision", lambda e: True)
+    with pytest.warns(RuntimeWarning, match="no valid base placement for feeding .* in 12 candidates"):
+        result = placement.search_placement(env, np.random.default_rng(0), candidates=3, max_candidates=12)
+    env.close()
+    assert len(tried) == 12
+    np.testing.assert_allclose(result.base_position, tried[0])

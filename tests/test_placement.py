@@ -9,6 +9,19 @@ from humanaware_envs import placement
 from humanaware_envs.scripted import run_episode
 
 
+def _count_candidates(env, monkeypatch) -> list[np.ndarray]:
+    """Record each base position the search tries."""
+    tried = []
+    real = env.robot.set_base_pose
+
+    def spy(pos, orn):
+        tried.append(np.asarray(pos, float).copy())
+        return real(pos, orn)
+
+    monkeypatch.setattr(env.robot, "set_base_pose", spy)
+    return tried
+
+
 @pytest.mark.parametrize("robot", ["Sawyer", "PR2"])
 def test_search_chains_each_candidates_ik_from_the_home_pose(robot, monkeypatch):
     """Per candidate, the first IK starts at the home pose (zeros, or the tuck) and each later goal
@@ -46,19 +59,6 @@ def test_scripted_feeder_solves_every_start(mode):
     results = {seed: run_episode(env, seed=seed)["success"] for seed in range(2000, 2012)}
     env.close()
     assert all(results.values()), results
-
-
-def _count_candidates(env, monkeypatch) -> list[np.ndarray]:
-    """Record each base position the search tries."""
-    tried = []
-    real = env.robot.set_base_pose
-
-    def spy(pos, orn):
-        tried.append(np.asarray(pos, float).copy())
-        return real(pos, orn)
-
-    monkeypatch.setattr(env.robot, "set_base_pose", spy)
-    return tried
 
 
 def test_search_goes_on_sampling_until_a_candidate_is_valid(monkeypatch):

@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 import warnings
 from typing import Any
@@ -192,6 +193,18 @@ def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
     return arguments
 
 
+MONITOR_ORDER_WARNING = "HumanInTheLoop wraps a Monitor"
+
+
+def _ignore_in_workers(message: str) -> None:
+    """Ignore warnings starting with ``message`` here and in the SubprocVecEnv workers: those are fresh
+    interpreters (forkserver) that read ``PYTHONWARNINGS`` rather than inherit this process's filters."""
+    warnings.filterwarnings("ignore", message=re.escape(message))
+    option, present = f"ignore:{message}", os.environ.get("PYTHONWARNINGS", "")
+    if option not in present.split(","):
+        os.environ["PYTHONWARNINGS"] = ",".join(filter(None, (present, option)))
+
+
 def _train_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--algo")
@@ -215,7 +228,7 @@ def run(argv: list[str]) -> None:
     register_algorithms()
     rl_zoo3.train.ExperimentManager = ResumingExperimentManager
     rl_zoo3.train.StoreDict = LiteralDict
-    warnings.filterwarnings("ignore", message="HumanInTheLoop wraps a Monitor")  # the zoo's order, see above
+    _ignore_in_workers(MONITOR_ORDER_WARNING)  # the zoo's order, see above
     sys.argv = [f"sb3_humanaware.zoo {command}", *arguments]
     if command == "train":
         rl_zoo3.train.train()

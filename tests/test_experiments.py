@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import shlex
 import subprocess
 import sys
@@ -116,6 +117,17 @@ def test_zoo_trains_our_algorithms_on_both_cores_unless_told_otherwise():
     told = zoo.prepare_arguments("train", [*base, "--vec-env", "dummy", "--num-threads", "2"])
     assert told.count("--vec-env") == told.count("--num-threads") == 1
     assert "--vec-env" not in zoo.prepare_arguments("train", ["--algo", "td3", "--env", ENV])  # TD3: one env
+
+
+def test_the_zoo_silences_its_monitor_order_warning_in_fresh_worker_interpreters(monkeypatch):
+    monkeypatch.setenv("PYTHONWARNINGS", "default")
+    zoo._ignore_in_workers(zoo.MONITOR_ORDER_WARNING)
+    zoo._ignore_in_workers(zoo.MONITOR_ORDER_WARNING)  # once is enough
+    assert os.environ["PYTHONWARNINGS"] == f"default,ignore:{zoo.MONITOR_ORDER_WARNING}"
+    code = "import warnings; warnings.warn('{}: from a worker'); warnings.warn('another warning')"
+    worker = subprocess.run([sys.executable, "-c", code.format(zoo.MONITOR_ORDER_WARNING)],
+                            capture_output=True, text=True, check=True)
+    assert "another warning" in worker.stderr and zoo.MONITOR_ORDER_WARNING not in worker.stderr
 
 
 def test_rate_intervals_stay_inside_zero_one():

@@ -23,7 +23,7 @@ from sb3_humanaware.checkpoints import saved_steps
 from sb3_humanaware.configs import (
     ALGORITHMS, CONFIG_DIR, PRESETS, ConfigError, config_path, load_entry, load_file, validate_entry,
 )
-from sb3_humanaware.evaluation import confidence_interval, mean_ci, summarise, summary_markdown
+from sb3_humanaware.evaluation import COLUMNS, confidence_interval, mean_ci, summarise, summary_markdown
 from sb3_humanaware.runs import (
     RunSpec, final_model, finished, latest_checkpoint, recent_training, train_run, training_episodes,
 )
@@ -169,6 +169,23 @@ def benchmark_module(name: str):
     sys.modules[name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
+
+
+def test_paired_difference_compares_episode_by_episode_only_on_the_same_starts():
+    paired = benchmark_module("paired_difference")
+
+    def record(algo, human_rewards, seed=2000):
+        episodes = [{column: 0.0 for column, _ in COLUMNS} | {"human_reward": r} for r in human_rewards]
+        return {"run": {"algo": algo, "env": ENV, "setting": "setting1", "seed": 0}, "seed": seed,
+                "protocol": {"human": "co-trained", "episodes": len(episodes)}, "episodes": episodes}
+
+    rows = paired.paired_rows(record("ppo", [1.0, 2.0, 3.0]), record("humanaware_ppo", [2.0, 2.0, 5.0]))
+    human = rows[0]
+    assert human[0] == "Human reward" and human[1] == f"1.00 ± {4.303 * 1.0 / np.sqrt(3):.2f}"  # B − A = 1, 0, 2
+    assert human[2] == "0.87" and human[3] == "0.67 / 0.00"
+    assert all(row[0] != "Success rate" for row in rows) and rows[1][2] == "–"  # a constant column has no correlation
+    with pytest.raises(ValueError, match=r"differ in \['seed'\]"):
+        paired.paired_rows(record("ppo", [1.0]), record("humanaware_ppo", [1.0], seed=1000))
 
 
 def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):

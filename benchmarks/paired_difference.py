@@ -3,8 +3,9 @@
 ``python benchmarks/paired_difference.py A/eval-....json B/eval-....json`` reads two ``sb3-humanaware eval``
 records made with the same env, setting, evaluation seed, episode count and protocol (so episode i of each
 starts from the same seed), and prints, per metric, the mean of B − A with its 95 % Student-t interval over
-the episode pairs, the pairs' correlation (near 0: pairing the starts does not tighten the interval) and the
-shares of episodes on which B is higher and lower (the rest are ties). Success (0/1 per episode) is left out: compare its rates instead.
+the episode pairs, the pairs' correlation (near 0: pairing the starts does not tighten the interval) and the shares of
+episodes on which B is higher and lower (the rest are ties). Success (0/1 per episode) is left out: compare
+its rates instead.
 """
 from __future__ import annotations
 
@@ -15,22 +16,19 @@ from typing import Any
 
 import numpy as np
 
-from sb3_humanaware.evaluation import COLUMNS, RATES, markdown_table, mean_ci
-
-#: what must agree for episode i of both records to start from the same seed
-PAIRED_BY = ("env", "setting", "seed", "protocol")
+from sb3_humanaware.evaluation import COLUMNS, RATES, legacy_protocol, markdown_table, mean_ci
 
 
 def pairing_key(record: dict[str, Any]) -> dict[str, Any]:
-    """The fields of an evaluation record that fix its episodes' starts."""
+    """The fields of an evaluation record that must agree for episode i of two records to share its start."""
     return {"env": record["run"]["env"], "setting": record["run"]["setting"], "seed": record["seed"],
-            "protocol": record["protocol"]}
+            "protocol": record.get("protocol") or legacy_protocol(record)}
 
 
 def paired_rows(first: dict[str, Any], second: dict[str, Any]) -> list[list[str]]:
     """One table row per metric of ``second`` − ``first``; refuses records whose starts differ."""
     key_a, key_b = pairing_key(first), pairing_key(second)
-    differing = [name for name in PAIRED_BY if key_a[name] != key_b[name]]
+    differing = [name for name in key_a if key_a[name] != key_b[name]]
     if differing:
         raise ValueError(f"the evaluations are not paired: they differ in {differing} "
                          f"({[key_a[name] for name in differing]} against {[key_b[name] for name in differing]}); "
@@ -55,8 +53,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     first, second = (json.loads(path.read_text()) for path in (args.first, args.second))
     rows = paired_rows(first, second)
-    print(f"B − A over {len(first['episodes'])} paired episodes; A = {first['run']['algo']} seed {first['run']['seed']}, "
-          f"B = {second['run']['algo']} seed {second['run']['seed']}")
+    a, b = first["run"], second["run"]
+    print(f"B − A over {len(first['episodes'])} paired episodes; A = {a['algo']} seed {a['seed']}, "
+          f"B = {b['algo']} seed {b['seed']}")
     print(markdown_table(["metric", "mean B − A (95 %)", "correlation", "share B > A / B < A"], rows))
 
 

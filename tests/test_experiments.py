@@ -186,6 +186,8 @@ def test_paired_difference_compares_episode_by_episode_only_on_the_same_starts()
     assert all(row[0] != "Success rate" for row in rows) and rows[1][2] == "–"  # a constant column has no correlation
     with pytest.raises(ValueError, match=r"differ in \['seed'\]"):
         paired.paired_rows(record("ppo", [1.0]), record("humanaware_ppo", [1.0], seed=1000))
+    legacy = [{key: value for key, value in record(algo, [1.0, 2.0]).items() if key != "protocol"} for algo in ("a", "b")]
+    assert paired.paired_rows(*legacy)[0][1] == "0.00 ± 0.00"  # records of 0.3.0, before protocols were recorded
 
 
 def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):

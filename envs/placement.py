@@ -64,8 +64,22 @@ def _load_pool() -> dict[str, np.ndarray]:
 
 
 def pool_digest() -> str:
-    """A short fingerprint of the placement pool: runs record it, so that none resumes on other starts."""
+    """A short fingerprint of the whole placement pool file."""
     return hashlib.sha256(POOL_FILE.read_bytes()).hexdigest()[:16] if POOL_FILE.exists() else "none"
+
+
+def starts_digest(task: str, robot: str) -> str:
+    """A short fingerprint of the pool rows one task and robot draw their starts from (both genders; "none"
+    marks a gender searched live). Runs record it, so that none resumes on other starts, while a rebuild
+    that leaves these rows as they were lets them go on."""
+    pool = _load_pool()
+    digest = hashlib.sha256()
+    for gender in ("male", "female"):
+        key = pool_key(task, robot, gender)
+        rows = pool.get(key)
+        digest.update(key.encode())
+        digest.update(b"none" if rows is None or len(rows) == 0 else np.ascontiguousarray(rows, np.float64).tobytes())
+    return digest.hexdigest()[:16]
 
 
 def placement_for(env: "AssistiveEnv", rng: np.random.Generator, search: bool = False) -> Placement:

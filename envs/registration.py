@@ -31,6 +31,14 @@ def env_id(task: str, robot: str) -> str:
 
 
 ENV_IDS = tuple(env_id(t, r) for t in TASK_ENTRY_POINTS for r in ROBOTS)
+TASK_AND_ROBOT = {env_id(t, r): (t, r) for t in TASK_ENTRY_POINTS for r in ROBOTS}
+
+
+def task_and_robot(name: str) -> tuple[str, str]:
+    """The task and robot names of a registered id, e.g. ``("drinking", "sawyer")``."""
+    if name not in TASK_AND_ROBOT:
+        raise ValueError(f"unknown env id {name!r}; valid ids: {list(ENV_IDS)}")
+    return TASK_AND_ROBOT[name]
 
 
 def make(task: str, robot: str = "sawyer", **kwargs: Any) -> gym.Env:

@@ -18,9 +18,11 @@ Layout (``runs/`` by default)::
 steps. Trained again with the same arguments, an unfinished run resumes from its latest readable checkpoint
 (robot, person and VecNormalize statistics together); a run with other arguments is refused once it has
 trained anything, and so is a resumption whose config now gives other settings than the run started with
-(an upgrade that changed a packaged preset, an edited YAML file) or whose env now draws its starts from another
-placement pool (an upgrade that rebuilt it; runs begun before 0.7.0 recorded none). MADDPG, trained outside rl_zoo3, has no
-checkpoints.
+(an upgrade that changed a packaged preset, an edited YAML file) or whose env now draws its starts from other
+rows of the placement pool (an upgrade that rebuilt them; runs begun before 0.7.0 recorded none). A run recorded by
+0.7.0 holds the whole pool's fingerprint; resumed on that very pool, its record gains its env's rows' fingerprint,
+so that a later rebuild which leaves those rows as they were does not stop it. MADDPG, trained outside rl_zoo3,
+has no checkpoints.
 """
 from __future__ import annotations
 
@@ -37,7 +39,8 @@ import gymnasium as gym
 import numpy as np
 import yaml
 from humanaware_envs.multiagent import parallel_env
-from humanaware_envs.placement import pool_digest
+from humanaware_envs.placement import pool_digest, starts_digest
+from humanaware_envs.registration import task_and_robot
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -148,10 +151,10 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
     done = (folder / "run.json").is_file() and finished(folder)
     if not done and (folder / "config.yml").is_file() and _trained_anything(folder):
         _check_same_settings(folder, spec, entry)
-        _check_same_environment(folder)
+        _check_same_environment(folder, spec.env)
     write_atomically(folder / "run.json", json.dumps(asdict(spec), indent=2))
     if not _trained_anything(folder):  # this start is the run's first: record its pool (not a finished old run's)
-        write_atomically(folder / ENVIRONMENT_FILE, json.dumps({"placement_pool": pool_digest()}, indent=2))
+        write_atomically(folder / ENVIRONMENT_FILE, json.dumps(_environment(spec.env), indent=2))
     if done:
         return folder
     checkpoint = latest_checkpoint(folder) if spec.algo != "maddpg" else None
@@ -224,17 +227,33 @@ def _check_same_settings(folder: Path, spec: RunSpec, entry: dict[str, Any]) -> 
         )
 
 
-def _check_same_environment(folder: Path) -> None:
-    """Refuse to resume a run on another placement pool than it started on: its episodes would mix two
-    distributions of starts."""
+def _environment(env: str) -> dict[str, str]:
+    """What a run records of the env it starts on: the fingerprints of its rows of the placement pool (the
+    starts its episodes draw) and of the whole pool."""
+    return {"placement_starts": starts_digest(*task_and_robot(env)), "placement_pool": pool_digest()}
+
+
+def _check_same_environment(folder: Path, env: str) -> None:
+    """Refuse to resume a run whose env now draws its starts from other pool rows than it started on: its
+    episodes would mix two distributions of starts. A 0.7.0 record (the whole pool's fingerprint only) resumed
+    on that same pool gains its rows' fingerprint."""
     path = folder / ENVIRONMENT_FILE
-    started = json.loads(path.read_text()).get("placement_pool") if path.is_file() else None
-    if started != pool_digest():
-        then = f"pool {started}" if started else f"a pool from before 0.7.0 (no {ENVIRONMENT_FILE})"
+    started = json.loads(path.read_text()) if path.is_file() else {}
+    now = _environment(env)
+    if "placement_starts" not in started and started.get("placement_pool") == now["placement_pool"]:
+        write_atomically(path, json.dumps({**started, **now}, indent=2))
+        return
+    if started.get("placement_starts") != now["placement_starts"]:
+        if "placement_starts" in started:
+            then = f"{env}'s starts {started['placement_starts']}"
+        elif started:
+            then = f"pool {started.get('placement_pool')}"
+        else:
+            then = f"a pool from before 0.7.0 (no {ENVIRONMENT_FILE})"
         raise ConfigError(
-            f"{folder} started on {then}; this sb3-humanaware draws its robot starts from pool {pool_digest()} "
-            "(envs/data/placements.npz): finish it with the version that started it, or start a new run with "
-            "another --name or --runs")
+            f"{folder} started on {then}; this sb3-humanaware draws {env}'s starts {now['placement_starts']} from "
+            f"pool {now['placement_pool']} (envs/data/placements.npz): finish it with the version that started it, "
+            "or start a new run with another --name or --runs")
 
 
 def _point_human_callbacks(entry: dict[str, Any], human_path: Path, resume: Path | None) -> None:

@@ -15,7 +15,7 @@ import pytest
 import torch as th
 import yaml
 from fake_env import one_torch_thread  # noqa: F401
-from humanaware_envs.placement import pool_digest
+from humanaware_envs.placement import pool_digest, starts_digest
 from humanaware_envs.registration import ENV_IDS
 
 from sb3_humanaware import HumanAwarePPO, __version__, cli, plots, zoo
@@ -399,23 +399,36 @@ def test_training_curve_is_the_trailing_mean_of_the_last_window_episodes(tmp_pat
     assert recent_training(tmp_path / "tb") == {"episodes": 0.0}  # no episodes.csv below it
 
 
-def test_a_run_is_not_resumed_on_another_placement_pool(tmp_path):
-    """A run records the pool its starts came from; resuming it on another one (an upgrade that rebuilt the pool,
-    or a run begun before 0.7.0, which recorded none) is refused before anything is written."""
+def test_a_run_is_not_resumed_on_other_starts(tmp_path):
+    """A run records the pool rows its env draws its starts from; resuming it on other rows (an upgrade that
+    rebuilt them, a 0.7.0 record of another pool, or a run begun before 0.7.0, which recorded none) is refused
+    before anything is written. A rebuild of other envs' rows does not stop it, and a 0.7.0 record (the whole
+    pool's fingerprint) resumed on that pool gains its rows' fingerprint."""
     spec = RunSpec(algo="ppo", env="humanaware/FeedingSawyer-v0", setting="setting1", seed=0, timesteps=400,
                    params={"n_steps": 100, "batch_size": 100, "n_epochs": 1})
     folder = train_run(spec, tmp_path, save_freq=200, progress=False)
     final_model(folder).unlink()
     recorded = folder / "environment.json"
-    assert json.loads(recorded.read_text()) == {"placement_pool": pool_digest()}
-    recorded.write_text(json.dumps({"placement_pool": "0123456789abcdef"}))
-    with pytest.raises(ConfigError, match=r"started on pool 0123456789abcdef; .* from pool [0-9a-f]{16}"):
-        train_run(spec, tmp_path, save_freq=200, progress=False)
-    recorded.unlink()
-    with pytest.raises(ConfigError, match=r"a pool from before 0.7.0 \(no environment.json\)"):
-        train_run(spec, tmp_path, save_freq=200, progress=False)
-    assert not recorded.exists() and final_model(folder) is None
-    recorded.write_text(json.dumps({"placement_pool": pool_digest()}))
+    now = {"placement_starts": starts_digest("feeding", "sawyer"), "placement_pool": pool_digest()}
+    assert json.loads(recorded.read_text()) == now
+    refusals = [
+        ({**now, "placement_starts": "0123456789abcdef"},
+         r"started on humanaware/FeedingSawyer-v0's starts 0123456789abcdef; .* starts [0-9a-f]{16} from pool"),
+        ({"placement_pool": "0123456789abcdef"}, r"started on pool 0123456789abcdef; "),
+        (None, r"a pool from before 0.7.0 \(no environment.json\)"),
+    ]
+    for record, message in refusals:
+        recorded.unlink(missing_ok=True)
+        if record is not None:
+            recorded.write_text(json.dumps(record))
+        with pytest.raises(ConfigError, match=message):
+            train_run(spec, tmp_path, save_freq=200, progress=False)
+        assert final_model(folder) is None
+    recorded.write_text(json.dumps({"placement_pool": pool_digest()}))  # 0.7.0's record, on this very pool
+    train_run(spec, tmp_path, save_freq=200, progress=False)
+    assert saved_steps(final_model(folder)) == 400 and json.loads(recorded.read_text()) == now
+    final_model(folder).unlink()
+    recorded.write_text(json.dumps({**now, "placement_pool": "0123456789abcdef"}))  # other envs' rows rebuilt
     train_run(spec, tmp_path, save_freq=200, progress=False)
     assert saved_steps(final_model(folder)) == 400
 

@@ -91,3 +91,22 @@ def test_search_without_a_valid_candidate_warns_and_keeps_the_first(monkeypatch)
     env.close()
     assert len(tried) == 12
     np.testing.assert_allclose(result.base_position, tried[0])
+
+
+def test_the_starts_fingerprint_covers_one_task_and_robot_and_nothing_else(monkeypatch):
+    """A run records its env's rows' fingerprint: it changes with those rows (either gender) and not with another
+    env's, and it tells rows from a gender searched live."""
+    rows = np.arange(24, dtype=np.float64).reshape(2, 12)
+    pool = {placement.pool_key("drinking", "sawyer", g): rows + i for i, g in enumerate(("male", "female"))}
+    pool[placement.pool_key("feeding", "baxter", "male")] = rows
+    monkeypatch.setattr(placement, "_load_pool", lambda: dict(pool))
+    before = placement.starts_digest("drinking", "sawyer")
+    assert len(before) == 16 and before != placement.starts_digest("feeding", "baxter")
+    pool[placement.pool_key("feeding", "baxter", "male")] = rows + 1.0  # a rebuild of another env's rows
+    assert placement.starts_digest("drinking", "sawyer") == before
+    pool[placement.pool_key("drinking", "sawyer", "female")] = rows + 1.0 + 1e-12  # one row moved a little
+    assert placement.starts_digest("drinking", "sawyer") != before
+    pool[placement.pool_key("drinking", "sawyer", "female")] = rows[:0]  # no rows: that gender is searched live
+    live = placement.starts_digest("drinking", "sawyer")
+    del pool[placement.pool_key("drinking", "sawyer", "female")]
+    assert placement.starts_digest("drinking", "sawyer") == live != before

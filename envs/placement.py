@@ -231,6 +231,19 @@ def build_pool(per_gender: int, seed: int, tasks: list[str], robots: list[str]) 
     return pool
 
 
+def changed_rows(old: dict[str, np.ndarray], new: dict[str, np.ndarray]) -> dict[str, int]:
+    """Per key of ``new``: how many of its rows differ from ``old``'s (all of them where ``old`` has none or
+    another number)."""
+    counts = {}
+    for key, rows in new.items():
+        before = old.get(key)
+        if before is None or before.shape != rows.shape:
+            counts[key] = len(rows)
+        else:
+            counts[key] = int(np.any(before != rows, axis=1).sum())
+    return counts
+
+
 def main() -> None:
     from humanaware_envs.registration import ROBOTS, TASK_ENTRY_POINTS
 
@@ -245,7 +258,10 @@ def main() -> None:
     pool = build_pool(args.per_gender, args.seed, args.tasks, args.robots)
     if args.out.exists():
         with np.load(args.out) as old:
-            pool = {**{k: old[k] for k in old.files}, **pool}
+            previous = {k: old[k] for k in old.files}
+        for key, changed in changed_rows(previous, pool).items():
+            print(f"{key}: {changed} of {len(pool[key])} rows differ from {args.out}")
+        pool = {**previous, **pool}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_name(args.out.stem + ".partial.npz")
     np.savez_compressed(tmp, **pool)

@@ -110,3 +110,12 @@ def test_the_starts_fingerprint_covers_one_task_and_robot_and_nothing_else(monke
     live = placement.starts_digest("drinking", "sawyer")
     del pool[placement.pool_key("drinking", "sawyer", "female")]
     assert placement.starts_digest("drinking", "sawyer") == live != before
+
+
+def test_a_rebuild_reports_the_rows_it_changed():
+    rows = np.zeros((4, 12))
+    moved = rows.copy()
+    moved[2, 5] = 0.1
+    old = {"a": rows, "b": rows, "c": rows}
+    counts = placement.changed_rows(old, {"a": rows.copy(), "b": moved, "c": rows[:3], "d": rows})
+    assert counts == {"a": 0, "b": 1, "c": 3, "d": 4}

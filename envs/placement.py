@@ -68,11 +68,11 @@ def pool_digest() -> str:
     return hashlib.sha256(POOL_FILE.read_bytes()).hexdigest()[:16] if POOL_FILE.exists() else "none"
 
 
-def starts_digest(task: str, robot: str) -> str:
+def starts_digest(task: str, robot: str, pool: dict[str, np.ndarray] | None = None) -> str:
     """A short fingerprint of the pool rows one task and robot draw their starts from (both genders; "none"
-    marks a gender searched live). Runs record it, so that none resumes on other starts, while a rebuild
-    that leaves these rows as they were lets them go on."""
-    pool = _load_pool()
+    marks a gender searched live), in ``pool`` (default: the shipped one). Runs record it, so that none
+    resumes on other starts, while a rebuild that leaves these rows as they were lets them go on."""
+    pool = _load_pool() if pool is None else pool
     digest = hashlib.sha256()
     for gender in ("male", "female"):
         key = pool_key(task, robot, gender)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pybullet as p
 import pytest
 
 from humanaware_envs import placement
@@ -119,3 +120,29 @@ def test_a_rebuild_reports_the_rows_it_changed():
     old = {"a": rows, "b": rows, "c": rows}
     counts = placement.changed_rows(old, {"a": rows.copy(), "b": moved, "c": rows[:3], "d": rows})
     assert counts == {"a": 0, "b": 1, "c": 3, "d": 4}
+
+
+def test_the_rebuild_benchmark_draws_its_starts_from_the_rows_it_is_given(monkeypatch):
+    """benchmarks/pool_rebuild.py compares old and new rows on the same seeds: its envs must start from them."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "benchmarks" / "pool_rebuild.py"
+    spec = importlib.util.spec_from_file_location("pool_rebuild", path)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "pool_rebuild", module)
+    monkeypatch.syspath_prepend(str(path.parent))
+    spec.loader.exec_module(module)
+    rows = module.load(placement.POOL_FILE)[placement.pool_key("feeding", "sawyer", "male")][[5, 9]]
+    env = gym.make("humanaware/FeedingSawyer-v0", gender="male").unwrapped
+    module._draw_from(rows)(env)
+    drawn = set()
+    for seed in range(6):
+        env.reset(seed=seed)
+        base = p.getBasePositionAndOrientation(env.robot.body, physicsClientId=env.client)[0]
+        matches = [i for i, row in enumerate(rows) if np.allclose(base, row[:3], atol=1e-6)]
+        assert len(matches) == 1, f"seed {seed}: the base {base} is none of the given rows"
+        drawn.add(matches[0])
+    env.close()
+    assert drawn == {0, 1}

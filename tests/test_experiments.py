@@ -403,7 +403,7 @@ def test_a_run_is_not_resumed_on_other_starts(tmp_path):
     """A run records the pool rows its env draws its starts from; resuming it on other rows (an upgrade that
     rebuilt them, a 0.7.0 record of another pool, or a run begun before 0.7.0, which recorded none) is refused
     before anything is written. A rebuild of other envs' rows does not stop it, and a 0.7.0 record (the whole
-    pool's fingerprint) resumed on that pool gains its rows' fingerprint."""
+    pool's fingerprint) of a pool whose rows for this env are today's gains their fingerprint."""
     spec = RunSpec(algo="ppo", env="humanaware/FeedingSawyer-v0", setting="setting1", seed=0, timesteps=400,
                    params={"n_steps": 100, "batch_size": 100, "n_epochs": 1})
     folder = train_run(spec, tmp_path, save_freq=200, progress=False)
@@ -414,7 +414,7 @@ def test_a_run_is_not_resumed_on_other_starts(tmp_path):
     refusals = [
         ({**now, "placement_starts": "0123456789abcdef"},
          r"started on humanaware/FeedingSawyer-v0's starts 0123456789abcdef; .* starts [0-9a-f]{16} from pool"),
-        ({"placement_pool": "0123456789abcdef"}, r"started on pool 0123456789abcdef; "),
+        ({"placement_pool": "0123456789abcdef"}, r"started on pool 0123456789abcdef \(its .* not known here\); "),
         (None, r"a pool from before 0.7.0 \(no environment.json\)"),
     ]
     for record, message in refusals:
@@ -424,10 +424,12 @@ def test_a_run_is_not_resumed_on_other_starts(tmp_path):
         with pytest.raises(ConfigError, match=message):
             train_run(spec, tmp_path, save_freq=200, progress=False)
         assert final_model(folder) is None
-    recorded.write_text(json.dumps({"placement_pool": pool_digest()}))  # 0.7.0's record, on this very pool
-    train_run(spec, tmp_path, save_freq=200, progress=False)
-    assert saved_steps(final_model(folder)) == 400 and json.loads(recorded.read_text()) == now
-    final_model(folder).unlink()
+    for pool in (pool_digest(), "9bd137bce43d962b"):  # 0.7.0's records: this pool, and 0.7.0's (same Sawyer rows)
+        recorded.write_text(json.dumps({"placement_pool": pool}))
+        train_run(spec, tmp_path, save_freq=200, progress=False)
+        assert saved_steps(final_model(folder)) == 400
+        assert json.loads(recorded.read_text()) == {"placement_pool": pool, "placement_starts": now["placement_starts"]}
+        final_model(folder).unlink()
     recorded.write_text(json.dumps({**now, "placement_pool": "0123456789abcdef"}))  # other envs' rows rebuilt
     train_run(spec, tmp_path, save_freq=200, progress=False)
     assert saved_steps(final_model(folder)) == 400

@@ -19,10 +19,10 @@ steps. Trained again with the same arguments, an unfinished run resumes from its
 (robot, person and VecNormalize statistics together); a run with other arguments is refused once it has
 trained anything, and so is a resumption whose config now gives other settings than the run started with
 (an upgrade that changed a packaged preset, an edited YAML file) or whose env now draws its starts from other
-rows of the placement pool (an upgrade that rebuilt them; runs begun before 0.7.0 recorded none). A run recorded by
-0.7.0 holds only the whole pool's fingerprint; resumed where its env's rows are those that pool had (the pool's
-history, ``envs/data/placements_history.json``, keeps them), its record gains the rows' fingerprint. MADDPG, trained outside rl_zoo3,
-has no checkpoints.
+rows of the placement pool (an upgrade that rebuilt them; runs begun before 0.7.0 recorded none). A run recorded
+by 0.7.0 holds only the whole pool's fingerprint; resumed where its env's rows are those that pool had (the
+pool's history, ``envs/data/placements_history.json``, keeps them), its record gains the rows' fingerprint.
+MADDPG, trained outside rl_zoo3, has no checkpoints.
 """
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from humanaware_envs.placement import POOL_FILE, Placement, changed_rows, pool_key, starts_digest
+from humanaware_envs.placement import POOL_FILE, changed_rows, draw, load_pool, pool_key, starts_digest
 from humanaware_envs.registration import ROBOTS, TASK_ENTRY_POINTS, env_id
 from humanaware_envs.tasks.base import AssistiveEnv
 
@@ -23,15 +23,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fidelity import Lever, Setup, Version, compare, table  # noqa: E402
 
 
-def load(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files}
-
-
 def _draw_from(rows: np.ndarray) -> Setup:
     """Have the env draw its starts from these rows, as ``placement_for`` draws from the pool."""
     def setup(env: AssistiveEnv) -> None:
-        env._draw_placement = lambda rng: Placement.from_row(rows[rng.integers(len(rows))])
+        env._draw_placement = lambda rng: draw(rows, rng)
     return setup
 
 
@@ -41,7 +36,7 @@ def main() -> None:
     parser.add_argument("--new", type=Path, default=POOL_FILE, help="the rebuilt pool (default: the shipped one)")
     parser.add_argument("--seeds", type=int, default=20, help="paired seeds per env and gender with changed rows")
     args = parser.parse_args()
-    old, new = load(args.old), load(args.new)
+    old, new = load_pool(args.old), load_pool(args.new)
     counts = changed_rows(old, new)
     print("| task × robot × gender | rows | changed |\n|---|---|---|")
     for key, changed in counts.items():

@@ -57,12 +57,15 @@ def pool_key(task: str, robot: str, gender: str) -> str:
     return f"{task}-{robot}-{gender}"
 
 
+def load_pool(path: Path) -> dict[str, np.ndarray]:
+    """A pool file's rows per task × robot × gender key."""
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
 @functools.lru_cache(maxsize=1)
 def _load_pool() -> dict[str, np.ndarray]:
-    if not POOL_FILE.exists():
-        return {}
-    with np.load(POOL_FILE) as data:
-        return {k: data[k] for k in data.files}
+    return load_pool(POOL_FILE) if POOL_FILE.exists() else {}
 
 
 def pool_digest(path: Path = POOL_FILE) -> str:
@@ -106,6 +109,11 @@ def placement_for(env: "AssistiveEnv", rng: np.random.Generator, search: bool = 
     rows = _load_pool().get(pool_key(env.task, env.robot_name, env.human.gender))
     if search or rows is None or len(rows) == 0:
         return search_placement(env, rng)
+    return draw(rows, rng)
+
+
+def draw(rows: np.ndarray, rng: np.random.Generator) -> Placement:
+    """One of the rows, uniformly: how an episode takes its start from the pool."""
     return Placement.from_row(rows[rng.integers(len(rows))])
 
 
@@ -278,8 +286,7 @@ def main() -> None:
     history_file = args.out.with_name(HISTORY_FILE.name)
     history = json.loads(history_file.read_text()) if history_file.exists() else {}
     if args.out.exists():
-        with np.load(args.out) as old:
-            previous = {k: old[k] for k in old.files}
+        previous = load_pool(args.out)
         for key, changed in changed_rows(previous, pool).items():
             print(f"{key}: {changed} of {len(pool[key])} rows differ from {args.out}")
         history[pool_digest(args.out)] = starts_digests(previous)  # so that its runs' records stay readable

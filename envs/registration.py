@@ -30,8 +30,8 @@ def env_id(task: str, robot: str) -> str:
     return f"{NAMESPACE}/{TASK_ENTRY_POINTS[task][0]}{ROBOT_ID_NAMES[robot]}-v0"
 
 
-ENV_IDS = tuple(env_id(t, r) for t in TASK_ENTRY_POINTS for r in ROBOTS)
 TASK_AND_ROBOT = {env_id(t, r): (t, r) for t in TASK_ENTRY_POINTS for r in ROBOTS}
+ENV_IDS = tuple(TASK_AND_ROBOT)
 
 
 def task_and_robot(name: str) -> tuple[str, str]:

@@ -134,7 +134,7 @@ def test_the_rebuild_benchmark_draws_its_starts_from_the_rows_it_is_given(monkey
     monkeypatch.setitem(sys.modules, "pool_rebuild", module)
     monkeypatch.syspath_prepend(str(path.parent))
     spec.loader.exec_module(module)
-    rows = module.load(placement.POOL_FILE)[placement.pool_key("feeding", "sawyer", "male")][[5, 9]]
+    rows = placement.load_pool(placement.POOL_FILE)[placement.pool_key("feeding", "sawyer", "male")][[5, 9]]
     env = gym.make("humanaware/FeedingSawyer-v0", gender="male").unwrapped
     module._draw_from(rows)(env)
     drawn = set()

@@ -37,18 +37,18 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=20, help="paired seeds per env and gender with changed rows")
     args = parser.parse_args()
     old, new = load_pool(args.old), load_pool(args.new)
-    counts = changed_rows(old, new)
+    changed = changed_rows(old, new)
     print("| task × robot × gender | rows | changed |\n|---|---|---|")
-    for key, changed in counts.items():
-        print(f"| {key} | {len(new[key])} | {changed} |")
+    for key, rows in changed.items():
+        print(f"| {key} | {len(new[key])} | {len(rows)} |")
     changed_envs = [(task, robot) for task in TASK_ENTRY_POINTS for robot in ROBOTS
                     if starts_digest(task, robot, old) != starts_digest(task, robot, new)]
     print(f"\nStarts fingerprints changed: {[env_id(t, r) for t, r in changed_envs] or 'none'}\n")
     for task, robot in changed_envs:
         for gender in ("male", "female"):
             key = pool_key(task, robot, gender)
-            rows = np.flatnonzero(np.any(old[key] != new[key], axis=1)) if old[key].shape == new[key].shape else None
-            if rows is None or len(rows) == 0:
+            rows = changed[key]
+            if len(rows) == 0 or key not in old or old[key].shape != new[key].shape:
                 continue
             lever = Lever(f"{key}: its {len(rows)} changed rows, old against new", (env_id(task, robot),),
                           Version(kwargs={"gender": gender}, setup=_draw_from(old[key][rows])),

@@ -258,17 +258,17 @@ def build_pool(per_gender: int, seed: int, tasks: list[str], robots: list[str]) 
     return pool
 
 
-def changed_rows(old: dict[str, np.ndarray], new: dict[str, np.ndarray]) -> dict[str, int]:
-    """Per key of ``new``: how many of its rows differ from ``old``'s (all of them where ``old`` has none or
-    another number)."""
-    counts = {}
+def changed_rows(old: dict[str, np.ndarray], new: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per key of ``new``: the indices of its rows that differ from ``old``'s (all of them where ``old`` has
+    none or another number)."""
+    changed = {}
     for key, rows in new.items():
         before = old.get(key)
         if before is None or before.shape != rows.shape:
-            counts[key] = len(rows)
+            changed[key] = np.arange(len(rows))
         else:
-            counts[key] = int(np.any(before != rows, axis=1).sum())
-    return counts
+            changed[key] = np.flatnonzero(np.any(before != rows, axis=1))
+    return changed
 
 
 def main() -> None:
@@ -288,7 +288,7 @@ def main() -> None:
     if args.out.exists():
         previous = load_pool(args.out)
         for key, changed in changed_rows(previous, pool).items():
-            print(f"{key}: {changed} of {len(pool[key])} rows differ from {args.out}")
+            print(f"{key}: {len(changed)} of {len(pool[key])} rows differ from {args.out}")
         history[pool_digest(args.out)] = starts_digests(previous)  # so that its runs' records stay readable
         pool = {**previous, **pool}
     args.out.parent.mkdir(parents=True, exist_ok=True)

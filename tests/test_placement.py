@@ -118,8 +118,8 @@ def test_a_rebuild_reports_the_rows_it_changed():
     moved = rows.copy()
     moved[2, 5] = 0.1
     old = {"a": rows, "b": rows, "c": rows}
-    counts = placement.changed_rows(old, {"a": rows.copy(), "b": moved, "c": rows[:3], "d": rows})
-    assert counts == {"a": 0, "b": 1, "c": 3, "d": 4}
+    changed = placement.changed_rows(old, {"a": rows.copy(), "b": moved, "c": rows[:3], "d": rows})
+    assert {key: rows.tolist() for key, rows in changed.items()} == {"a": [], "b": [2], "c": [0, 1, 2], "d": [0, 1, 2, 3]}
 
 
 def test_the_rebuild_benchmark_draws_its_starts_from_the_rows_it_is_given(monkeypatch):

@@ -25,5 +25,6 @@ humanaware/DrinkingSawyer-v0:
       human: co-trained
   callback:
   - sb3_humanaware.callbacks.HumanCoTraining:
-      save_path: /work/main/studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/human.zip
+      save_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/human.zip
+      load_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/zoo/ppo/humanaware-DrinkingSawyer-v0_1/checkpoints/280072/human.zip
   - sb3_humanaware.callbacks.EpisodeMetrics

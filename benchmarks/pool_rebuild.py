@@ -48,7 +48,10 @@ def main() -> None:
         for gender in ("male", "female"):
             key = pool_key(task, robot, gender)
             rows = changed[key]
-            if len(rows) == 0 or key not in old or old[key].shape != new[key].shape:
+            if len(rows) == 0:
+                continue
+            if key not in old or old[key].shape != new[key].shape:
+                print(f"### {key}: not paired (the old pool has {len(old.get(key, []))} rows, the new {len(new[key])})\n")
                 continue
             lever = Lever(f"{key}: its {len(rows)} changed rows, old against new", (env_id(task, robot),),
                           Version(kwargs={"gender": gender}, setup=_draw_from(old[key][rows])),

@@ -119,7 +119,7 @@ def test_a_rebuild_reports_the_rows_it_changed():
     moved[2, 5] = 0.1
     old = {"a": rows, "b": rows, "c": rows}
     changed = placement.changed_rows(old, {"a": rows.copy(), "b": moved, "c": rows[:3], "d": rows})
-    assert {key: rows.tolist() for key, rows in changed.items()} == {"a": [], "b": [2], "c": [0, 1, 2], "d": [0, 1, 2, 3]}
+    assert {key: indices.tolist() for key, indices in changed.items()} == {"a": [], "b": [2], "c": [0, 1, 2], "d": [0, 1, 2, 3]}
 
 
 def test_the_rebuild_benchmark_draws_its_starts_from_the_rows_it_is_given(monkeypatch):

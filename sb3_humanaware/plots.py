@@ -62,8 +62,13 @@ def training_curve(folder: str | Path, metric: str, window: int = WINDOW) -> tup
 
 
 def learning_curves(runs: str | Path, out: str | Path, env: str | None = None, setting: str | None = None) -> Path:
+    """Save :func:`learning_figure` of the runs as a PNG; return its path."""
+    return _save(learning_figure(runs, env, setting), out)
+
+
+def learning_figure(runs: str | Path, env: str | None = None, setting: str | None = None) -> plt.Figure:
     """Human reward and success rate of the training episodes (:func:`training_curve`) vs steps, one line per
-    method (mean over its runs), shaded ± 1 std."""
+    method (mean over its runs), shaded ± 1 std; the success rate on its whole range, [0, 1]."""
     groups: dict[str, list[Path]] = defaultdict(list)
     for path in sorted(Path(runs).glob("**/run.json")):
         spec = read_spec(path.parent)
@@ -89,9 +94,11 @@ def learning_curves(runs: str | Path, out: str | Path, env: str | None = None, s
         axis.set_xlabel("environment steps")
         axis.set_title(f"{title} of the training episodes")
         axis.set_ylabel(f"mean of the last {WINDOW} episodes")
+        if tag == "success":
+            axis.set_ylim(-0.03, 1.03)
         if axis.lines:
             axis.legend()
-    return _save(figure, out)
+    return figure
 
 
 def weight_trajectory(folder: str | Path, out: str | Path) -> Path:

@@ -26,5 +26,5 @@ humanaware/DrinkingSawyer-v0:
   callback:
   - sb3_humanaware.callbacks.HumanCoTraining:
       save_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/human.zip
-      load_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/zoo/ppo/humanaware-DrinkingSawyer-v0_2/checkpoints/583800/human.zip
+      load_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/zoo/ppo/humanaware-DrinkingSawyer-v0_3/checkpoints/913792/human.zip
   - sb3_humanaware.callbacks.EpisodeMetrics

@@ -16,7 +16,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from sb3_humanaware.files import atomic_path  # noqa: E402
 from sb3_humanaware.runs import read_spec, trained_steps, training_episodes  # noqa: E402
 
-CURVES = (("human_reward", "human reward"), ("success", "success rate"))
+CURVES = (("human_reward", "human reward", None), ("success", "success rate", (-0.03, 1.03)))  # tag, title, y range
 #: Learning curves average the training episodes that ended in this trailing window (the issue tracker's and
 #: the docs' "last 100 training episodes").
 WINDOW = 100
@@ -77,7 +77,7 @@ def learning_figure(runs: str | Path, env: str | None = None, setting: str | Non
     if not groups:
         raise ValueError(f"no runs under {runs} match env={env} setting={setting}")
     figure, axes = plt.subplots(1, len(CURVES), figsize=(6 * len(CURVES), 4))
-    for axis, (tag, title) in zip(axes, CURVES):
+    for axis, (tag, title, y_range) in zip(axes, CURVES):
         for label, folders in sorted(groups.items()):
             series = [s for s in (training_curve(f, tag) for f in folders) if len(s[0])]
             if not series:
@@ -94,8 +94,8 @@ def learning_figure(runs: str | Path, env: str | None = None, setting: str | Non
         axis.set_xlabel("environment steps")
         axis.set_title(f"{title} of the training episodes")
         axis.set_ylabel(f"mean of the last {WINDOW} episodes")
-        if tag == "success":
-            axis.set_ylim(-0.03, 1.03)
+        if y_range:
+            axis.set_ylim(*y_range)
         if axis.lines:
             axis.legend()
     return figure

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import torch as th
@@ -255,8 +256,10 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     assert "Evaluated: 1 episodes, person co-trained, sampled actions, episodes end on success" in table  # run's own
     assert "merge_ratio=1.0" in make_table(5, __import__("sb3_humanaware.tables").tables.collect(runs))
     cli.main(["plot", "--runs", runs, "--out", str(tmp_path / "curves.png")])
-    reward, success = plots.learning_figure(runs).axes
+    figure = plots.learning_figure(runs)
+    reward, success = figure.axes
     assert success.get_ylim() == (-0.03, 1.03) and reward.lines and success.lines  # a rate on its whole range
+    plt.close(figure)
     cli.main(["plot", "--weights", str(ours), "--out", str(tmp_path / "w.png")])
     cli.main(["video", str(ours), "--out", str(tmp_path / "episode.gif")])
     for name in ("curves.png", "w.png", "episode.gif", "t1.md"):

@@ -3,7 +3,7 @@
 ``python benchmarks/anticipation_yardstick.py --steps 16000 --out /tmp/antic``
 
 HumanAwarePPO with its defaults except that the predictor (and the posterior) update after every rollout
-(``anticipation_interval=1``), so each 4000-step rollout gives one training round. Prints, per round, the
+(``anticipation_kwargs={"interval": 1}``), so each 4000-step rollout gives one training round. Prints, per round, the
 held-out error (whole episodes held out) of the predictor, of constant velocity and of hold-last-frame (rad²).
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ def main() -> None:
     th.set_num_threads(1)
     start, cpu = time.perf_counter(), time.process_time()
     model = HumanAwarePPO("MlpPolicy", "humanaware/FeedingSawyer-v0", env_kwargs={"preference": args.setting},
-                          anticipation_interval=1, utility_interval=1, seed=0)
+                          anticipation_kwargs={"interval": 1}, utility_kwargs={"interval": 1}, seed=0)
     model.set_logger(configure(args.out, ["csv"]))
     model.learn(args.steps)
     with open(f"{args.out}/progress.csv") as handle:

@@ -19,18 +19,16 @@ import argparse
 import time
 from typing import Callable
 
+import humanaware_envs  # noqa: F401
 import numpy as np
 import pybullet as p
-
-import humanaware_envs  # noqa: F401
+from env_speed import PhysicsClock  # benchmarks/ is on the path when run as a script
 from humanaware_envs.bodies import tools
 from humanaware_envs.particles import Particles
 from humanaware_envs.registration import EPISODE_STEPS
 from humanaware_envs.scripted import ScriptedDrinker
 from humanaware_envs.tasks.delivery import DrinkingEnv
 from humanaware_envs.world import FRAME_SKIP
-
-from env_speed import PhysicsClock  # benchmarks/ is on the path when run as a script
 
 
 def compound_cup(client: int, rigid: bool) -> int:

@@ -18,11 +18,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
+import humanaware_envs  # noqa: F401
 import pybullet
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
-
-import humanaware_envs  # noqa: F401
 
 # Assistive Gym 1.0 on stock PyBullet, env steps per CPU-second incl. reset, measured side by side
 # with ours on the same machine (issue 11). No CPU-time figures for the other robots.

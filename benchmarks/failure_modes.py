@@ -20,10 +20,10 @@ from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
-
 from humanaware_envs.scripted import scripted_robot
-from sb3_humanaware.evaluation import markdown_table
-from sb3_humanaware.runs import read_spec, run_evaluation_env
+
+from sb3_humanaware.experiments.evaluation import markdown_table
+from sb3_humanaware.experiments.runs import read_spec, run_evaluation_env
 
 
 @dataclass(frozen=True)

@@ -25,8 +25,9 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, HumanAwarePPO, HumanCoTraining, HumanInTheLoop
-from sb3_humanaware.evaluation import evaluate, evaluation_env, model_human, summarise
+from sb3_humanaware import HumanAwarePPO, HumanCoTraining, HumanInTheLoop
+from sb3_humanaware.common.human_in_the_loop import EPISODE_METRIC_KEYS
+from sb3_humanaware.experiments.evaluation import evaluate, evaluation_env, model_human, summarise
 
 ENV_ID = "humanaware/FeedingSawyer-v0"
 #: The robot's PPO settings for both algorithms: 4000-step rollouts as the method, SB3 minibatches.
@@ -60,7 +61,8 @@ def build(algo: str, out: Path, seed: int, setting: str, feedback: str = "replay
         return model, CallbackList([HumanCoTraining(save_path=out / "human.zip"), checkpoints])
     env = make_vec_env(make_env("estimated", 10, setting), n_envs=1, seed=seed, monitor_dir=str(out),
                        monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
-    model = HumanAwarePPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0, feedback=feedback,
+    model = HumanAwarePPO("MlpPolicy", env, seed=seed, tensorboard_log=str(out / "tb"), verbose=0,
+                          utility_kwargs={"feedback": feedback},
                           **ROBOT_PPO_KWARGS)
     return model, checkpoints
 
@@ -84,7 +86,7 @@ def evaluate_saved(algo: str, out: Path, episodes: int, setting: str) -> dict[st
 
 def preference_report(model: HumanAwarePPO, setting: str) -> dict[str, object]:
     """cos(ŵ, w_true) of the posterior, and of the prior's mean under the same scales (what the prior alone gives)."""
-    utility = model.utility
+    utility = model.posterior
     true = resolve_preference_weights(setting, None)
     cos = lambda w: float(w @ true / np.linalg.norm(true))  # noqa: E731
     return {"cos_posterior": cos(utility.raw_direction()),

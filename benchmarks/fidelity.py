@@ -23,10 +23,9 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import gymnasium as gym
+import humanaware_envs  # noqa: F401
 import numpy as np
 import pybullet as p
-
-import humanaware_envs  # noqa: F401
 from humanaware_envs.registration import EPISODE_STEPS
 from humanaware_envs.scripted import scripted_robot
 from humanaware_envs.tasks.base import AssistiveEnv

@@ -19,7 +19,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 from sb3_humanaware import HumanCoTraining, HumanInTheLoop
-from sb3_humanaware.callbacks import HUMAN_ROLLOUT_STEPS
+from sb3_humanaware.common.co_training import HUMAN_ROLLOUT_STEPS
 
 
 class StillRobot(gym.ActionWrapper):

@@ -17,8 +17,9 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, HumanAwarePPO, HumanCoTraining, HumanInTheLoop
-from sb3_humanaware.ppo import ROBOT_POLICY_KWARGS
+from sb3_humanaware import HumanAwarePPO, HumanCoTraining, HumanInTheLoop
+from sb3_humanaware.common.human_in_the_loop import EPISODE_METRIC_KEYS
+from sb3_humanaware.humanaware_ppo.humanaware_ppo import ROBOT_POLICY_KWARGS
 
 PPO_SETTINGS = {"n_steps": 4000, "batch_size": 250, "n_epochs": 10}
 
@@ -46,12 +47,12 @@ def main() -> None:
     th.set_num_threads(1)
     ppo = PPO("MlpPolicy", env("misaligned"), seed=0, policy_kwargs=ROBOT_POLICY_KWARGS, **PPO_SETTINGS)
     ppo_wall, ppo_cpu = timed(ppo, args.steps, HumanCoTraining())
-    feedback = {"feedback": args.feedback} if args.feedback else {}
-    ours = HumanAwarePPO("MlpPolicy", env("estimated"), seed=0, **PPO_SETTINGS, **feedback)
+    utility_kwargs = {"feedback": args.feedback} if args.feedback else {}
+    ours = HumanAwarePPO("MlpPolicy", env("estimated"), seed=0, **PPO_SETTINGS, utility_kwargs=utility_kwargs)
     ours_wall, ours_cpu = timed(ours, args.steps)
     per_k = lambda s: 1000 * s / args.steps  # noqa: E731
     print(f"PPO + HumanCoTraining: {per_k(ppo_wall):.2f} s wall, {per_k(ppo_cpu):.2f} s CPU / 1000 steps")
-    print(f"HumanAwarePPO ({ours.feedback}): {per_k(ours_wall):.2f} s wall, {per_k(ours_cpu):.2f} s CPU / 1000 steps")
+    print(f"HumanAwarePPO ({ours.utility_settings.feedback}): {per_k(ours_wall):.2f} s wall, {per_k(ours_cpu):.2f} s CPU / 1000 steps")
     print(f"ratio: wall {ours_wall / ppo_wall:.2f}, CPU {ours_cpu / ppo_cpu:.2f}")
 
 

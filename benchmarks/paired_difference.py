@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_humanaware.evaluation import COLUMNS, RATES, legacy_protocol, markdown_table, mean_ci
+from sb3_humanaware.experiments.evaluation import COLUMNS, RATES, legacy_protocol, markdown_table, mean_ci
 
 
 def pairing_key(record: dict[str, Any]) -> dict[str, Any]:

@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from humanaware_envs.placement import POOL_FILE, changed_rows, draw, load_pool, pool_key, starts_digest
 from humanaware_envs.registration import ROBOTS, TASK_ENTRY_POINTS, env_id
 from humanaware_envs.tasks.base import AssistiveEnv

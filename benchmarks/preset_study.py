@@ -20,8 +20,8 @@ from pathlib import Path
 
 from command_time import run_timed
 
-from sb3_humanaware.evaluation import format_cell, markdown_table
-from sb3_humanaware.runs import RunSpec, recent_training
+from sb3_humanaware.experiments.evaluation import format_cell, markdown_table
+from sb3_humanaware.experiments.runs import RunSpec, recent_training
 
 WIDE = "policy_kwargs:dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.Tanh, log_std_init=-0.5)"
 #: Each candidate's overrides of the packaged config (``--params`` words), by name.
@@ -36,9 +36,9 @@ CANDIDATES: dict[str, list[str]] = {
     "normalize_std0": ["normalize:True", "policy_kwargs:dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), "
                        "activation_fn=nn.Tanh, log_std_init=0.0)"],
     # the person's part: the robot with a person who holds still (no co-training), evaluated with it
-    "normalize_still_person": ["normalize:True", "env_wrapper:[{'sb3_humanaware.wrappers.HumanInTheLoop': "
+    "normalize_still_person": ["normalize:True", "env_wrapper:[{'sb3_humanaware.common.human_in_the_loop.HumanInTheLoop': "
                                "{'human': 'still', 'reward_mode': 'misaligned', 'history_length': 0}}]",
-                               "vec_env_wrapper:[]", "callback:['sb3_humanaware.callbacks.EpisodeMetrics']"],
+                               "vec_env_wrapper:[]", "callback:['sb3_humanaware.common.episode_metrics.EpisodeMetrics']"],
     "normalize_wide": ["normalize:True", WIDE],
     # the learning rate annealed linearly to 0 at the budget's end (rl_zoo3's lin_ schedule; resumed runs keep it)
     "normalize_lin": ["normalize:True", "learning_rate:lin_3e-4"],
@@ -47,8 +47,8 @@ CANDIDATES: dict[str, list[str]] = {
     "normalize_lin_ent": ["normalize:True", "learning_rate:lin_3e-4", "ent_coef:0.01"],
     # and the person's learning rate annealed with the robot's progress (HumanCoTraining(learning_rate=...))
     "normalize_lin_person_lin": ["normalize:True", "learning_rate:lin_3e-4",
-                                 "callback:[{'sb3_humanaware.callbacks.HumanCoTraining': {'learning_rate': 'lin_3e-4'}}, "
-                                 "'sb3_humanaware.callbacks.EpisodeMetrics']"],
+                                 "callback:[{'sb3_humanaware.common.co_training.HumanCoTraining': {'learning_rate': 'lin_3e-4'}}, "
+                                 "'sb3_humanaware.common.episode_metrics.EpisodeMetrics']"],
 }
 ONE_ENV = ["n_envs:1", "n_steps:4000"]
 #: Candidates trained (and so evaluated) with a person who holds still.

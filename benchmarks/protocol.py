@@ -14,11 +14,11 @@ import argparse
 import time
 
 import gymnasium as gym
-import numpy as np
-
 import humanaware_envs  # noqa: F401
+import numpy as np
 from humanaware_envs.scripted import run_episode
-from sb3_humanaware.evaluation import wilson_interval
+
+from sb3_humanaware.experiments.evaluation import wilson_interval
 
 TASKS = ("humanaware/FeedingSawyer-v0", "humanaware/FeedingJaco-v0", "humanaware/DrinkingJaco-v0",
          "humanaware/BedBathingSawyer-v0")

@@ -15,8 +15,8 @@ from pathlib import Path
 
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from sb3_humanaware.evaluation import COLUMNS, format_cell, markdown_table
-from sb3_humanaware.runs import read_spec, recent_training, trained_steps
+from sb3_humanaware.experiments.evaluation import COLUMNS, format_cell, markdown_table
+from sb3_humanaware.experiments.runs import read_spec, recent_training, trained_steps
 
 
 def training_wall_hours(folder: Path) -> float:

@@ -29,8 +29,9 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, CoTrainedHuman, HumanAwarePPO, HumanInTheLoop, make_human_vec_env
-from sb3_humanaware.ppo import ROLLOUT_STEPS
+from sb3_humanaware import CoTrainedHuman, HumanAwarePPO, HumanInTheLoop, make_human_vec_env
+from sb3_humanaware.common.human_in_the_loop import EPISODE_METRIC_KEYS
+from sb3_humanaware.humanaware_ppo.humanaware_ppo import ROLLOUT_STEPS
 
 ENV_ID = "humanaware/FeedingSawyer-v0"
 CONFIGS = {"1-dummy-per-env": (1, DummyVecEnv, False), "2-subproc-per-env": (2, SubprocVecEnv, False),

@@ -1,7 +1,7 @@
 """How fast and how well does the utility module infer a known preference direction?
 
 ``python benchmarks/utility_inference.py`` draws synthetic Boltzmann-rational episodes
-(:func:`~sb3_humanaware.utility.synthetic_demonstrations`: 200 demonstrations chosen from 500 candidate
+(:func:`~sb3_humanaware.humanaware_ppo.utility.evidence.synthetic_demonstrations`: 200 demonstrations chosen from 500 candidate
 episodes with a task return and five features, β = 5, per-feature scales of the envs' order) for each named setting and several seeds, runs one
 posterior update with the default sampler (40 chains, 300 burn-in, thin 10, 2000 samples, float32 likelihood), and prints
 cos(ŵ, w_true) and the wall time of the resample.
@@ -14,7 +14,8 @@ import time
 import numpy as np
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
-from sb3_humanaware.utility import PreferencePosterior, synthetic_demonstrations
+from sb3_humanaware.humanaware_ppo.utility.evidence import synthetic_demonstrations
+from sb3_humanaware.humanaware_ppo.utility.posterior import PreferencePosterior
 
 SCALES = np.array([1.0, 20.0, 5.0, 10.0, 2.0, 1.0])  # task return (nearly the same in every candidate), then the features
 RATIONALITY = 5.0

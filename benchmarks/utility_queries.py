@@ -8,9 +8,9 @@ cleanly the food arrives (for BedBathing, which the feeder does not serve, smoot
 scripted person; ``--model RUN_DIR`` (a run folder of ``sb3-humanaware run``, a ``feeding_learning.py`` folder or a HumanAwarePPO
 zip) for a trained robot (acting on its saved observation normalisation, if any) and its
 co-trained person — runs ``--episodes`` episodes. Their records [task return, Φ] are the queries' candidates.
-The simulated person (:class:`~sb3_humanaware.oracle.PreferenceOracle`, explicit feedback) answers each query
+The simulated person (:class:`~sb3_humanaware.common.oracle.PreferenceOracle`, explicit feedback) answers each query
 Boltzmann-rationally on its own return (task + w·Φ) with ``--rationality`` per task-reward unit; only its answer
-reaches the posterior (the defaults of :class:`~sb3_humanaware.utility.PreferencePosterior`).
+reaches the posterior (the defaults of :class:`~sb3_humanaware.humanaware_ppo.utility.posterior.PreferencePosterior`).
 
 It prints cos(ŵ, w_true) every ``--every`` queries for active selection (mutual information) and for random
 pairs (medians over ``--repeats`` answer/selection seeds), beside the prior mean's cos, all also over the
@@ -30,10 +30,14 @@ import numpy as np
 import torch as th
 from humanaware_envs.scripted import ScriptedFeeder
 
-from sb3_humanaware import HumanAwarePPO, HumanInTheLoop, PreferenceOracle, PreferencePosterior
-from sb3_humanaware.evaluation import evaluation_env, model_human
-from sb3_humanaware.runs import load_run_model, run_statistics
-from sb3_humanaware.utility import QUERY_SELECTIONS, ask_queries, episode_record
+from sb3_humanaware import HumanAwarePPO, HumanInTheLoop
+from sb3_humanaware.common.oracle import PreferenceOracle
+from sb3_humanaware.experiments.evaluation import evaluation_env, model_human
+from sb3_humanaware.experiments.runs import load_run_model, run_statistics
+from sb3_humanaware.humanaware_ppo.settings import QUERY_SELECTIONS
+from sb3_humanaware.humanaware_ppo.utility.evidence import episode_record
+from sb3_humanaware.humanaware_ppo.utility.posterior import PreferencePosterior
+from sb3_humanaware.humanaware_ppo.utility.queries import ask_queries
 
 
 class NoisyScriptedRobot:

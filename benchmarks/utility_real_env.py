@@ -5,7 +5,7 @@
 Loads a HumanAwarePPO zip (the robot and the person trained with it), runs ``--episodes`` episodes of the
 two as in training (sampled actions, each from its own seed) and estimates the posterior once (γ = 0, the
 model's β and prior) from these demonstrations with each kind of alternatives of
-:class:`~sb3_humanaware.utility.UtilityInference`:
+:class:`~sb3_humanaware.humanaware_ppo.utility.update.UtilityUpdate`:
 
 - ``replay``: each episode replayed from its seed with the same robot actions and a person who holds still;
 - ``counterfactual``: as many new episodes of the robot (other seeds) with a person who holds still.
@@ -23,9 +23,10 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 
-from sb3_humanaware import HumanAwarePPO, HumanInTheLoop, PreferencePosterior
-from sb3_humanaware.utility import episode_record, replay_record
-from sb3_humanaware.evaluation import model_human
+from sb3_humanaware import HumanAwarePPO, HumanInTheLoop
+from sb3_humanaware.experiments.evaluation import model_human
+from sb3_humanaware.humanaware_ppo.utility.evidence import episode_record, replay_record
+from sb3_humanaware.humanaware_ppo.utility.posterior import PreferencePosterior
 
 
 def cosine(estimate: np.ndarray, true: np.ndarray) -> float:
@@ -70,8 +71,8 @@ def main() -> None:
     print("| alternatives | cos(ŵ, w_true) | cos(prior mean, w_true) | ŵ (unit, raw features) |")
     print("|---|---|---|---|")
     for kind, alternatives in (("replay", replays[:, None]), ("counterfactual", counterfactuals)):
-        posterior = PreferencePosterior(len(true_weights), rationality=model.rationality, merge_ratio=0.0,
-                                        prior=model.preference_prior, seed=args.seed)
+        posterior = PreferencePosterior(len(true_weights), rationality=model.utility_settings.rationality,
+                                        merge_ratio=0.0, prior=model.utility_settings.prior, seed=args.seed)
         posterior.update(demonstrations, alternatives)
         estimate = posterior.raw_direction()
         prior = posterior.raw_direction(posterior.prior_direction())

@@ -2,7 +2,7 @@
 
 ``python benchmarks/utility_synthetic.py --seeds 5 --random-directions 5``
 
-The generator (:func:`outside_family_choices`) is unlike :func:`~sb3_humanaware.utility.synthetic_demonstrations`:
+The generator (:func:`outside_family_choices`) is unlike :func:`~sb3_humanaware.humanaware_ppo.utility.evidence.synthetic_demonstrations`:
 
 - raw units: a task return of spread ~50 and five features of very unequal spreads (speeds ~20, Newtons ~95
   and ~30, counts ~3, particle speeds ~1), no standardisation;
@@ -26,7 +26,7 @@ import time
 import numpy as np
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
-from sb3_humanaware.utility import PreferencePosterior
+from sb3_humanaware.humanaware_ppo.utility.posterior import PreferencePosterior
 
 #: Raw spreads: task return, then velocity, force on non-target, high forces, particle hits, particle velocity.
 RAW_SPREADS = np.array([50.0, 20.0, 95.0, 30.0, 3.0, 1.0])

@@ -1,77 +1,38 @@
-"""Human-aware assistive robot learning on Stable-Baselines3."""
+"""Human-aware assistive robot learning on Stable-Baselines3: what a user imports.
+
+The algorithms (:class:`HumanAwarePPO`, :class:`MADDPG`), the robot's view of a two-agent env
+(:class:`HumanInTheLoop`), the vec-env factory and the batched person (:func:`make_human_vec_env`,
+:class:`BatchedHuman`), the person's policies and their co-training (:class:`HumanCoTraining`).
+Everything else lives in its concept's module (``sb3_humanaware.common``, ``sb3_humanaware.humanaware_ppo``,
+``sb3_humanaware.experiments``).
+"""
 from pathlib import Path
 
 import humanaware_envs  # noqa: F401  (registers the env ids)
 
-from sb3_humanaware.callbacks import HUMAN_PPO_KWARGS, HUMAN_ROLLOUT_STEPS, HumanCoTraining
-from sb3_humanaware.human import (
-    HUMAN_CHOICES,
-    HUMAN_POLICY_KWARGS,
-    CoTrainedHuman,
-    FrozenHuman,
-    HumanActorCriticPolicy,
-    HumanPolicy,
-    HumanTransition,
-    ScriptedHuman,
-    StillHuman,
-    make_human,
-)
-from sb3_humanaware.anticipation import AnticipationTraining, MotionPredictor, make_predictor
-from sb3_humanaware.callbacks import EpisodeMetrics
-from sb3_humanaware.features import AnticipationExtractor
-from sb3_humanaware.layout import TASK_JOINTS, ObservationLayout, TaskJoints, task_joints
+from sb3_humanaware.common.co_training import HumanCoTraining
+from sb3_humanaware.common.human_in_the_loop import HumanInTheLoop
+from sb3_humanaware.common.humans import CoTrainedHuman, FrozenHuman, HumanPolicy, ScriptedHuman, StillHuman, make_human
+from sb3_humanaware.common.normalization import RobotVecNormalize
+from sb3_humanaware.common.vec_env import BatchedHuman, make_human_vec_env
+from sb3_humanaware.humanaware_ppo import HumanAwarePPO
 from sb3_humanaware.maddpg import MADDPG
-from sb3_humanaware.policies import HumanAwareActorCriticPolicy
-from sb3_humanaware.ppo import HumanAwarePPO
-from sb3_humanaware.oracle import PreferenceOracle
-from sb3_humanaware.utility import PreferencePosterior, SamplerSettings, UtilityInference
-from sb3_humanaware.vec_env import BatchedHuman, make_human_vec_env
-from sb3_humanaware.wrappers import (
-    EPISODE_METRIC_KEYS,
-    REWARD_MODES,
-    HumanInTheLoop,
-    check_preference_estimate,
-    episode_metric_keys,
-)
 
 __version__ = (Path(__file__).with_name("version.txt")).read_text().strip()
 
 __all__ = [
-    "EPISODE_METRIC_KEYS",
-    "HUMAN_CHOICES",
-    "HUMAN_POLICY_KWARGS",
-    "HUMAN_PPO_KWARGS",
-    "HUMAN_ROLLOUT_STEPS",
-    "REWARD_MODES",
-    "TASK_JOINTS",
-    "AnticipationExtractor",
-    "AnticipationTraining",
     "BatchedHuman",
     "CoTrainedHuman",
-    "EpisodeMetrics",
     "FrozenHuman",
-    "HumanActorCriticPolicy",
-    "HumanAwareActorCriticPolicy",
     "HumanAwarePPO",
     "HumanCoTraining",
     "HumanInTheLoop",
     "HumanPolicy",
-    "HumanTransition",
     "MADDPG",
-    "MotionPredictor",
-    "ObservationLayout",
-    "PreferenceOracle",
-    "PreferencePosterior",
-    "SamplerSettings",
+    "RobotVecNormalize",
     "ScriptedHuman",
     "StillHuman",
-    "TaskJoints",
-    "UtilityInference",
     "__version__",
-    "check_preference_estimate",
-    "episode_metric_keys",
     "make_human",
     "make_human_vec_env",
-    "make_predictor",
-    "task_joints",
 ]

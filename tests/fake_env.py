@@ -17,7 +17,8 @@ from gymnasium import spaces
 from humanaware_envs.preferences import HIGH_FORCE_THRESHOLD, PREFERENCE_FEATURES, resolve_preference_weights
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, HumanInTheLoop
+from sb3_humanaware import HumanInTheLoop
+from sb3_humanaware.common.human_in_the_loop import EPISODE_METRIC_KEYS
 
 FAKE_ID = "humanaware_test/FakeFeeding-v0"
 EPISODE_STEPS = 200

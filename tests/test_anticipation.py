@@ -9,16 +9,18 @@ import torch as th
 from fake_env import one_torch_thread  # noqa: F401
 from gymnasium import spaces
 
-from sb3_humanaware import AnticipationExtractor, MotionPredictor, ObservationLayout
-from sb3_humanaware.anticipation import (
-    check_foresight,
+from sb3_humanaware.common.layout import ObservationLayout
+from sb3_humanaware.humanaware_ppo.anticipation import (
+    MotionPredictor,
     constant_velocity,
     fit_predictor,
-    hold_last_frame,
     foresight_rows,
+    hold_last_frame,
     make_windows,
     unwrap_angles,
 )
+from sb3_humanaware.humanaware_ppo.policies import AnticipationExtractor
+from sb3_humanaware.humanaware_ppo.settings import check_foresight
 
 LAYOUT = ObservationLayout(robot_obs_size=25, n_robot_joints=7, n_human_joints=4, history_length=10)
 T = 200

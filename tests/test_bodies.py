@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 import pytest
-
-from humanaware_envs.bodies import furniture, human as H, tools
+from humanaware_envs.bodies import furniture, tools
+from humanaware_envs.bodies import human as H
 
 ALL_JOINTS = [j for j in range(H.NUM_JOINTS) if j != H.FIXED_JOINT]
 GENDERS = ("male", "female")

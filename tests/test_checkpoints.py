@@ -18,17 +18,17 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_humanaware import HumanAwarePPO
-from sb3_humanaware.checkpoints import CheckpointWarning, RunCheckpoint, latest_checkpoint, saved_steps
-from sb3_humanaware.files import atomic_directory
-from sb3_humanaware.runs import final_model, finished
-from sb3_humanaware.runs import latest_checkpoint as run_checkpoint
+from sb3_humanaware.common.files import atomic_directory
+from sb3_humanaware.experiments.checkpoints import CheckpointWarning, RunCheckpoint, latest_checkpoint, saved_steps
+from sb3_humanaware.experiments.runs import final_model, finished
+from sb3_humanaware.experiments.runs import latest_checkpoint as run_checkpoint
 
 TINY = ["n_steps:100", "batch_size:100", "n_epochs:1"]
 SCRIPT = Path(sys.executable).with_name("sb3-humanaware")
 
 
 def _command(algo: str, runs: Path, timesteps: int, *params: str) -> list[str]:
-    script = [str(SCRIPT)] if SCRIPT.is_file() else [sys.executable, "-m", "sb3_humanaware.cli"]
+    script = [str(SCRIPT)] if SCRIPT.is_file() else [sys.executable, "-m", "sb3_humanaware.experiments.cli"]
     return [*script, "train", "--algo", algo, "--timesteps", str(timesteps), "--runs", str(runs), "--no-progress",
             "--params", *TINY, *params]
 
@@ -55,7 +55,7 @@ def _rerun(command: list[str]) -> subprocess.CompletedProcess:
 
 
 def test_sigint_saves_robot_person_and_evidence_and_the_same_command_resumes_to_the_budget(tmp_path):
-    command = _command("humanaware_ppo", tmp_path, 600, "utility_interval:2", "counterfactual_episodes:1",
+    command = _command("humanaware_ppo", tmp_path, 600, "utility_kwargs.interval:2", "utility_kwargs.counterfactual_episodes:1",
                        "n_envs:1")  # one env: 100-step rollouts, an episode (and an update) every 2 of them
     folder = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
     rc, stderr = _interrupt(command, signal.SIGINT, after="acceptance")  # after the first posterior update
@@ -64,7 +64,7 @@ def test_sigint_saves_robot_person_and_evidence_and_the_same_command_resumes_to_
     checkpoint, steps = run_checkpoint(folder)
     assert 200 <= steps < 600
     saved = HumanAwarePPO.load(checkpoint / "model.zip", device="cpu")
-    assert saved.num_timesteps == steps and saved.utility.n_updates >= 1  # the evidence, at the same step count
+    assert saved.num_timesteps == steps and saved.posterior.n_updates >= 1  # the evidence, at the same step count
     assert saved.human_learner is not None and saved.human_learner.num_timesteps == steps  # the person, in step
 
     done = _rerun(command)
@@ -73,7 +73,7 @@ def test_sigint_saves_robot_person_and_evidence_and_the_same_command_resumes_to_
     final = saved_steps(final_model(folder))
     assert 600 <= final < 700 and finished(folder)
     model = HumanAwarePPO.load(final_model(folder), device="cpu")
-    assert model.human_learner.num_timesteps == final and model.utility.n_updates > saved.utility.n_updates
+    assert model.human_learner.num_timesteps == final and model.posterior.n_updates > saved.posterior.n_updates
     assert _rerun(command).returncode == 0 and saved_steps(final_model(folder)) == final  # finished: left alone
 
 

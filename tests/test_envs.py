@@ -2,14 +2,13 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import humanaware_envs
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import parallel_api_test
-
-import humanaware_envs
 from humanaware_envs import ENV_IDS, PREFERENCE_FEATURES, PREFERENCE_SETTINGS
 from humanaware_envs.multiagent import parallel_env
+from pettingzoo.test import parallel_api_test
 
 OBS_SIZES = {"Feeding": (25, 23, 4), "Drinking": (25, 23, 4), "BedBathing": (24, 28, 10)}
 

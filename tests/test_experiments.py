@@ -19,17 +19,32 @@ from fake_env import one_torch_thread  # noqa: F401
 from humanaware_envs.placement import pool_digest, starts_digest
 from humanaware_envs.registration import ENV_IDS
 
-from sb3_humanaware import HumanAwarePPO, __version__, cli, plots, zoo
-from sb3_humanaware.checkpoints import saved_steps
-from sb3_humanaware.configs import (
-    ALGORITHMS, CONFIG_DIR, PRESETS, ConfigError, config_path, load_entry, load_file, validate_entry,
+from sb3_humanaware import HumanAwarePPO, __version__
+from sb3_humanaware.experiments import cli, plots, zoo
+from sb3_humanaware.experiments.checkpoints import saved_steps
+from sb3_humanaware.experiments.configs import (
+    ALGORITHMS,
+    CONFIG_DIR,
+    PRESETS,
+    ConfigError,
+    config_path,
+    load_entry,
+    load_file,
+    validate_entry,
 )
-from sb3_humanaware.evaluation import COLUMNS, confidence_interval, mean_ci, summarise, summary_markdown
-from sb3_humanaware.runs import (
-    RunSpec, final_model, finished, latest_checkpoint, recent_training, train_run, training_episodes,
+from sb3_humanaware.experiments.evaluation import COLUMNS, confidence_interval, mean_ci, summarise, summary_markdown
+from sb3_humanaware.experiments.runs import (
+    RunSpec,
+    final_model,
+    finished,
+    latest_checkpoint,
+    recent_training,
+    train_run,
+    training_episodes,
 )
-from sb3_humanaware.sweep import grid
-from sb3_humanaware.tables import make_table
+from sb3_humanaware.experiments.sweep import grid
+from sb3_humanaware.experiments import tables
+from sb3_humanaware.experiments.tables import make_table
 
 ENV = "humanaware/FeedingSawyer-v0"
 README = Path(__file__).parent.parent / "README.md"
@@ -62,7 +77,7 @@ def test_the_paper_preset_is_selectable_by_name_everywhere():
 
 def test_bad_files_name_the_key_or_value(tmp_path):
     entry = yaml.safe_load((CONFIG_DIR / "humanaware_ppo.yml").read_text())["default"]
-    cases = [({**entry, "lerning_rate": 1e-3}, "lerning_rate"), ({**entry, "merge_ratio": 1.5}, "merge_ratio"),
+    cases = [({**entry, "lerning_rate": 1e-3}, "lerning_rate"), ({**entry, "utility_kwargs": {**entry["utility_kwargs"], "merge_ratio": 1.5}}, "merge_ratio"),
              ({**entry, "n_envs": 0}, "n_envs"), ({**entry, "env_kwargs": {"preference": "setting9"}}, "setting9")]
     for bad, name in cases:
         path = tmp_path / "bad.yml"
@@ -151,13 +166,13 @@ def test_rl_zoo_train_and_enjoy_with_our_algorithm(tmp_path, monkeypatch):
     for module in ("rl_zoo3.exp_manager", "rl_zoo3.utils"):  # rl_zoo3's eval() of policy_kwargs and -params
         monkeypatch.setattr(f"{module}.eval", no_eval, raising=False)
     zoo.main(["train", "--algo", "humanaware_ppo", "--env", ENV, "-n", "400", "-f", str(tmp_path), "--eval-freq", "-1",
-              "-params", "n_steps:200", "batch_size:100", "n_epochs:1", "foresight:5",
+              "-params", "n_steps:200", "batch_size:100", "n_epochs:1", "anticipation_kwargs.foresight:5",
               "policy_kwargs:dict(net_arch=dict(pi=[16], vf=[16]), activation_fn=nn.ReLU)"])
     run = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0_1"
     assert (run / "humanaware-FeedingSawyer-v0.zip").is_file()
     model = HumanAwarePPO.load(run / "humanaware-FeedingSawyer-v0.zip", device="cpu")
     assert model.policy_kwargs["activation_fn"] is th.nn.ReLU and model.policy_kwargs["net_arch"]["pi"] == [16]
-    assert model.foresight == 5
+    assert model.anticipation_settings.foresight == 5 and model.anticipation_settings.interval == 5  # merged
     zoo.main(["enjoy", "--algo", "humanaware_ppo", "--env", ENV, "-f", str(tmp_path), "--no-render", "-n", "20"])
     with pytest.raises(SystemExit, match="unknown command"):
         zoo.main(["fly"])
@@ -214,7 +229,7 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     assert [row["timesteps"] for row in episodes] == sorted(row["timesteps"] for row in episodes) and episodes[-1]["timesteps"] <= 600
     assert sum(path.read_text().count('#{"start_timesteps"') for path in folder.glob("tb/**/episodes.csv")) == 2
     cli.main(["run", "--algo", "humanaware_ppo", "--timesteps", "400", "--runs", runs, "--no-progress", "--episodes", "1",
-              "--params", *TINY, "anticipation_interval:1", "utility_interval:1", "counterfactual_episodes:1"])
+              "--params", *TINY, "anticipation_kwargs.interval:1", "utility_kwargs.interval:1", "utility_kwargs.counterfactual_episodes:1"])
     ours = tmp_path / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
     assert (ours / "curves.png").is_file() and (ours / "weights.png").is_file()
     assert not (folder / "eval.json").exists()
@@ -254,7 +269,7 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
     table = capsys.readouterr().out
     assert "| humanaware_ppo | 1/5! | 1 |" in table
     assert "Evaluated: 1 episodes, person co-trained, sampled actions, episodes end on success" in table  # run's own
-    assert "merge_ratio=1.0" in make_table(5, __import__("sb3_humanaware.tables").tables.collect(runs))
+    assert "utility_kwargs.merge_ratio=1.0" in make_table(5, tables.collect(runs))
     cli.main(["plot", "--runs", runs, "--out", str(tmp_path / "curves.png")])
     figure = plots.learning_figure(runs)
     reward, success = figure.axes
@@ -291,13 +306,13 @@ def test_weights_plot_is_readable_after_one_update_and_short_runs_say_what_is_mi
     assert words[:2] == ["sb3-humanaware", "run"]
     cli.main([*words[1:], "--timesteps", "200", "--episodes", "1", "--runs", runs, "--no-progress", "--params", *TINY])
     out = capsys.readouterr().out
-    assert "preference estimate: none" in out and "utility_interval=5 rollouts of 200 steps" in out
+    assert "preference estimate: none" in out and "utility_kwargs.interval=5 rollouts of 200 steps" in out
     assert (folder / "eval.json").is_file() and (folder / "curves.png").is_file() and not (folder / "weights.png").exists()
     with pytest.raises(SystemExit, match="no preference estimate yet"):
         cli.main(["plot", "--weights", str(folder), "--out", str(tmp_path / "w.png")])
     # one posterior update: every series is a single point, drawn with a marker; the cosine panel has data
     cli.main(["train", "--algo", "humanaware_ppo", "--timesteps", "400", "--runs", runs, "--name", "one", "--no-progress",
-              "--params", *TINY, "n_steps:200", "utility_interval:1", "counterfactual_episodes:1"])  # an episode per env
+              "--params", *TINY, "n_steps:200", "utility_kwargs.interval:1", "utility_kwargs.counterfactual_episodes:1"])  # an episode per env
     figure = plots.weight_figure(tmp_path / "one" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0")
     weights, cosine = figure.axes
     points = [line for line in weights.lines if len(line.get_xdata()) == 1]
@@ -361,7 +376,7 @@ def test_run_evaluates_with_the_person_asked_for(tmp_path, monkeypatch, capsys):
 
 def test_zoo_help_version_and_defaults(capsys):
     zoo.main(["--help"])
-    assert "usage: python -m sb3_humanaware.zoo" in capsys.readouterr().out
+    assert "usage: python -m sb3_humanaware.experiments.zoo" in capsys.readouterr().out
     with pytest.raises(SystemExit) as exit_:
         zoo.main(["train", "--help"])
     assert exit_.value.code == 0 and "--algo" in capsys.readouterr().out

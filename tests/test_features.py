@@ -5,9 +5,9 @@ import gymnasium as gym
 import numpy as np
 import pybullet as p
 import pytest
-
 from humanaware_envs import PREFERENCE_FEATURES
-from humanaware_envs.bodies import human as human_body, tools
+from humanaware_envs.bodies import human as human_body
+from humanaware_envs.bodies import tools
 from humanaware_envs.particles import PARTICLE_RADIUS
 
 HIT = PREFERENCE_FEATURES.index("particle_hit")

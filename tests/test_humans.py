@@ -12,16 +12,15 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import ConstantSchedule
 
 from sb3_humanaware import (
-    HUMAN_POLICY_KWARGS,
     CoTrainedHuman,
     FrozenHuman,
-    HumanActorCriticPolicy,
     HumanCoTraining,
     HumanInTheLoop,
     ScriptedHuman,
     StillHuman,
     make_human,
 )
+from sb3_humanaware.common.humans import HUMAN_POLICY_KWARGS, HumanActorCriticPolicy
 
 HUMAN_OBS = spaces.Box(-np.inf, np.inf, (23,), np.float32)
 HUMAN_ACT = spaces.Box(-1.0, 1.0, (4,), np.float32)

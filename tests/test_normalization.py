@@ -8,10 +8,10 @@ from fake_env import one_torch_thread  # noqa: F401
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from sb3_humanaware import cli, zoo
-from sb3_humanaware.evaluation import evaluation_env
-from sb3_humanaware.normalization import NormalizedObservation, RobotVecNormalize, load_statistics, normalized
-from sb3_humanaware.runs import final_model, load_run_model, run_human, run_statistics
+from sb3_humanaware.common.normalization import NormalizedObservation, RobotVecNormalize, load_statistics, normalized
+from sb3_humanaware.experiments import cli, zoo
+from sb3_humanaware.experiments.evaluation import evaluation_env
+from sb3_humanaware.experiments.runs import final_model, load_run_model, run_human, run_statistics
 
 ENV = "humanaware/FeedingSawyer-v0"
 TINY = ["n_steps:100", "batch_size:100", "n_epochs:1"]
@@ -112,8 +112,8 @@ def test_humanaware_ppo_normalises_the_robot_observation_only():
 
     from sb3_humanaware import HumanAwarePPO
 
-    small = {"n_steps": 200, "batch_size": 100, "n_epochs": 1, "anticipation_interval": 1, "utility_interval": 1,
-             "anticipation_epochs": 1, "seed": 0, "n_envs": 1}
+    small = {"n_steps": 200, "batch_size": 100, "n_epochs": 1, "anticipation_kwargs": {"interval": 1, "epochs": 1},
+             "utility_kwargs": {"interval": 1}, "seed": 0, "n_envs": 1}
     venv = lambda: make_vec_env(make_fake, n_envs=1, seed=0, env_kwargs={"human": "co-trained", "reward_mode": "estimated"})  # noqa: E731
     with pytest.raises(ValueError, match="would scale the joint history.*RobotVecNormalize"):
         HumanAwarePPO("MlpPolicy", VecNormalize(venv()), **small).learn(200)

@@ -5,7 +5,6 @@ import gymnasium as gym
 import numpy as np
 import pybullet as p
 import pytest
-
 from humanaware_envs import placement
 from humanaware_envs.scripted import run_episode
 

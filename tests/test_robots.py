@@ -6,11 +6,19 @@ import math
 import numpy as np
 import pybullet as p
 import pytest
-
 from humanaware_envs.bodies.robot import Robot
 from humanaware_envs.bodies.robot_specs import BAXTER_ARM, ROBOTS, UNBOUNDED, robot_spec
 from humanaware_envs.bodies.urdf import (
-    Joint, Link, box, capsule, cylinder, link_inertial, rpy_matrix, segment, split_moving_compounds, sphere,
+    Joint,
+    Link,
+    box,
+    capsule,
+    cylinder,
+    link_inertial,
+    rpy_matrix,
+    segment,
+    sphere,
+    split_moving_compounds,
     write_urdf,
 )
 

@@ -8,7 +8,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from humanaware_envs.registration import EPISODE_STEPS
 from humanaware_envs.scripted import run_episode, scripted_robot
 

@@ -6,8 +6,8 @@ import json
 import pytest
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
-from sb3_humanaware.evaluation import COLUMNS, legacy_protocol
-from sb3_humanaware.tables import collect, make_table
+from sb3_humanaware.experiments.evaluation import COLUMNS, legacy_protocol
+from sb3_humanaware.experiments.tables import collect, make_table
 
 ENV = "humanaware/FeedingSawyer-v0"
 PROTOCOL = {"human": "co-trained", "episodes": 20, "actions": "sampled", "terminate_on_success": True}
@@ -83,9 +83,9 @@ def test_ablation_rows_hold_only_runs_that_differ_in_the_tables_own_parameter():
     ours = [record("humanaware_ppo", setting=s, human_reward=1.0) for s in PREFERENCE_SETTINGS]
     no_utility = [record("humanaware_ppo", setting=s, human_reward=-5.0, params={"utility": False},
                          name="humanaware_ppo-no_utility") for s in PREFERENCE_SETTINGS]
-    merge = [record("humanaware_ppo", setting=s, human_reward=50.0, params={"merge_ratio": 0.1})
+    merge = [record("humanaware_ppo", setting=s, human_reward=50.0, params={"utility_kwargs": {"merge_ratio": 0.1}})
              for s in PREFERENCE_SETTINGS]
-    explicit_default = [record("humanaware_ppo", setting=s, seed=1, human_reward=1.0, params={"merge_ratio": 1.0})
+    explicit_default = [record("humanaware_ppo", setting=s, seed=1, human_reward=1.0, params={"utility_kwargs": {"merge_ratio": 1.0}})
                         for s in PREFERENCE_SETTINGS]
     baseline = [record("ppo", setting=s, human_reward=99.0) for s in PREFERENCE_SETTINGS]
     records = ours + no_utility + merge + explicit_default + baseline
@@ -94,12 +94,12 @@ def test_ablation_rows_hold_only_runs_that_differ_in_the_tables_own_parameter():
     default_block = table4.split("all runs with")[0]
     assert row(default_block, "utility=True")[1:4] == ["5/5", "2", "1.00 ± 0.00"]  # not the merge_ratio=0.1 runs
     assert row(default_block, "utility=False")[3] == "-5.00 ± n/a"
-    assert f"{ENV}, all runs with merge_ratio=0.1" in table4 and "99.00" not in table4
+    assert f"{ENV}, all runs with utility_kwargs.merge_ratio=0.1" in table4 and "99.00" not in table4
 
     table5 = make_table(5, records)
     default_block = table5.split("all runs with")[0]
-    assert row(default_block, "merge_ratio=1.0")[1:4] == ["5/5", "2", "1.00 ± 0.00"]  # not the utility=False runs
-    assert row(default_block, "merge_ratio=0.1")[3] == "50.00 ± n/a"
+    assert row(default_block, "utility_kwargs.merge_ratio=1.0")[1:4] == ["5/5", "2", "1.00 ± 0.00"]  # not the utility=False runs
+    assert row(default_block, "utility_kwargs.merge_ratio=0.1")[3] == "50.00 ± n/a"
     assert f"{ENV}, all runs with utility=False" in table5
 
 

@@ -8,14 +8,12 @@ import numpy as np
 import pytest
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
-from sb3_humanaware import PreferenceOracle, PreferencePosterior
-from sb3_humanaware.utility import (
-    ask_queries,
-    check_feedback,
-    log_likelihood,
-    merge_samples,
-    synthetic_demonstrations,
-)
+from sb3_humanaware.common.oracle import PreferenceOracle
+from sb3_humanaware.humanaware_ppo.utility.evidence import synthetic_demonstrations
+from sb3_humanaware.humanaware_ppo.settings import UtilitySettings
+from sb3_humanaware.humanaware_ppo.utility.posterior import PreferencePosterior
+from sb3_humanaware.humanaware_ppo.utility.queries import ask_queries, query_information
+from sb3_humanaware.humanaware_ppo.utility.sampler import log_likelihood, merge_samples
 
 _SPEC = importlib.util.spec_from_file_location(
     "utility_synthetic", Path(__file__).resolve().parents[1] / "benchmarks" / "utility_synthetic.py")
@@ -135,7 +133,7 @@ def test_state_dict_round_trip_restores_samples_archive_scales_and_the_random_st
     posterior.update(batch, alternatives)
     restored.update(batch, alternatives)
     np.testing.assert_array_equal(restored.samples, posterior.samples)
-    with pytest.raises(ValueError, match="lacks .*evidence.*0.3.0"):
+    with pytest.raises(ValueError, match="lacks .*evidence"):
         restored.load_state_dict({"samples": posterior.state_dict()["samples"]})
 
 
@@ -302,7 +300,7 @@ def test_mutual_information_prefers_a_question_the_samples_disagree_on():
     spread = posterior.samples.std(axis=0)
     informative = np.zeros(6)
     informative[int(np.argmax(spread))] = -3 * posterior.scales[int(np.argmax(spread))]
-    scores = posterior.query_information(np.stack([same, same]), np.stack([tiny, informative]))
+    scores = query_information(posterior, np.stack([same, same]), np.stack([tiny, informative]))
     assert scores[1] > scores[0] >= 0
 
 
@@ -325,20 +323,16 @@ def test_active_queries_recover_the_direction_and_beat_random_pairs():
     assert final["information"] > final["random"]
 
 
-@pytest.mark.parametrize(("args", "message"), [
-    (("asks", 1, 1, 1.0, "information"), "feedback"), (("queries", -1, 1, 1.0, "information"), "queries_per_update"),
-    (("queries", 0, 10, 1.0, "information"), "must be >= 1"), (("both", 1, 1.5, 1.0, "information"), "query_budget"),
-    (("queries", 1, 1, 0.0, "information"), "query_rationality"), (("queries", 1, 1, 1.0, "volume"), "query_selection"),
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"feedback": "asks"}, "feedback"), ({"feedback": "queries", "queries_per_update": -1}, "queries_per_update"),
+    ({"feedback": "queries", "queries_per_update": 0}, "queries_per_update must be an integer >= 1"),
+    ({"feedback": "both", "query_budget": 1.5}, "query_budget"), ({"query_rationality": 0.0}, "query_rationality"),
+    ({"query_selection": "volume"}, "query_selection"), ({"interval": 0}, "interval"),
+    ({"preference_scale": -1.0}, "preference_scale"), ({"query_candidates": 1}, "query_candidates"),
 ])
-def test_bad_feedback_settings_are_named(args, message):
-    with pytest.raises(ValueError, match=message):
-        check_feedback(*args)
-    check_feedback("replay", 0, 0, 1.0, "random")  # passive inference needs no query budget
-
-
-def test_a_posterior_saved_by_0_3_0_gets_a_clear_error():
-    old_state = PreferencePosterior(5, seed=0).state_dict()
-    for key in ("log_rationality", "n_evidence"):  # 0.3.0 kept neither
-        del old_state[key]
-    with pytest.raises(ValueError, match="models saved by sb3-humanaware 0.3.0 or earlier"):
-        PreferencePosterior(5, seed=0).load_state_dict(old_state)
+def test_bad_utility_settings_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=f"utility_kwargs: .*{message}"):
+        UtilitySettings.from_kwargs(kwargs)
+    UtilitySettings.from_kwargs({"feedback": "replay", "queries_per_update": 0, "query_budget": 0})  # none asked
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['merge_rate'\]; allowed: \['interval', 'feedback'"):
+        UtilitySettings.from_kwargs({"merge_rate": 0.5})

@@ -1,6 +1,10 @@
 """BatchedHuman: the person batched over the envs equals the person inside each env; auto-resets; HumanAwarePPO's default."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,11 +16,11 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
-from sb3_humanaware import BatchedHuman, HumanActorCriticPolicy, HumanAwarePPO, HumanInTheLoop, make_human_vec_env
-from sb3_humanaware.callbacks import placeholder_env
-from sb3_humanaware.configs import load_entry
-from sb3_humanaware.human import HUMAN_POLICY_KWARGS
-from sb3_humanaware.vec_env import push_human_parameters
+from sb3_humanaware import BatchedHuman, HumanAwarePPO, HumanInTheLoop, make_human_vec_env
+from sb3_humanaware.common.co_training import placeholder_env
+from sb3_humanaware.common.humans import HUMAN_POLICY_KWARGS, HumanActorCriticPolicy
+from sb3_humanaware.common.vec_env import push_human_parameters
+from sb3_humanaware.experiments.configs import load_entry
 
 HUMAN_OBS = gym.spaces.Box(-np.inf, np.inf, (23,), np.float32)
 HUMAN_ACT = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
@@ -204,5 +208,31 @@ def test_shipped_configs_batch_the_person_over_two_envs_with_4000_step_rollouts(
         entry = load_entry(algo, env_id)
         assert entry["n_envs"] == 2 and entry["n_envs"] * entry["n_steps"] == 4000
         ((wrapper, kwargs),) = entry["env_wrapper"][0].items()
-        assert wrapper == "sb3_humanaware.wrappers.HumanInTheLoop" and kwargs["human"] == "batched"
-        assert entry["vec_env_wrapper"] == [{"sb3_humanaware.vec_env.BatchedHuman": {"human": "co-trained"}}]
+        assert wrapper == "sb3_humanaware.HumanInTheLoop" and kwargs["human"] == "batched"
+        assert entry["vec_env_wrapper"] == [{"sb3_humanaware.BatchedHuman": {"human": "co-trained"}}]
+
+
+DROP_IN = """
+from sb3_humanaware import HumanAwarePPO
+from sb3_humanaware.common.vec_env import worker_start_method
+model = HumanAwarePPO("MlpPolicy", "humanaware/FeedingSawyer-v0", n_steps=64, batch_size=64, n_epochs=1,
+                      anticipation_kwargs={"interval": 1, "epochs": 1}, utility_kwargs={"interval": 1})
+model.learn(256)
+print("trained", model.num_timesteps, type(model.env.venv).__name__, worker_start_method())
+"""
+GUARDED = "if __name__ == '__main__':\n" + "".join(f"    {line}\n" for line in DROP_IN.strip().splitlines())
+
+
+@pytest.mark.parametrize(("how", "start_method"), [("script", "fork"), ("stdin", "fork"), ("-c", "forkserver"),
+                                                    ("guarded script", "forkserver")])
+def test_the_drop_in_needs_no_main_guard(tmp_path, how, start_method):
+    """HumanAwarePPO("MlpPolicy", env_id) in a plain script, from stdin and with -c, as SB3's PPO: its two env
+    workers start without importing the user's script again (fork) unless that is safe (forkserver)."""
+    script = tmp_path / "train.py"
+    script.write_text(GUARDED if how == "guarded script" else DROP_IN)
+    command = {"script": [sys.executable, str(script)], "guarded script": [sys.executable, str(script)],
+               "stdin": [sys.executable, "-"], "-c": [sys.executable, "-c", DROP_IN]}[how]
+    done = subprocess.run(command, input=DROP_IN if how == "stdin" else None, capture_output=True, text=True,
+                          cwd=tmp_path, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"trained 256 SubprocVecEnv {start_method}" in done.stdout

@@ -13,11 +13,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
-from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from sb3_humanaware import EPISODE_METRIC_KEYS, BatchedHuman, HumanCoTraining, HumanInTheLoop, make_human_vec_env
+from sb3_humanaware import BatchedHuman, HumanCoTraining, HumanInTheLoop, make_human_vec_env
+from sb3_humanaware.common.human_in_the_loop import EPISODE_METRIC_KEYS
 
 pytestmark = pytest.mark.filterwarnings("ignore:the co-trained human acts with its untrained")
 

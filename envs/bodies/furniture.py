@@ -1,7 +1,7 @@
 """Static scene furniture from primitive boxes and cylinders (no meshes).
 
 Each builder returns a body id; all bodies are static (mass 0). Placement follows
-``reference/assistive-envs.md`` section 1.8; sizes are ours, chosen so that the seated or lying
+Assistive Gym's furniture (docs/environments.md); sizes are ours, chosen so that the seated or lying
 person (``human.py``) fits the furniture the way it fits the reference meshes.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The person: a 42-joint PyBullet multibody built from primitive shapes.
 
-Facts come from ``reference/assistive-envs.md`` section 2. World and body axes: the person faces
+Facts come from Assistive Gym's human model (docs/environments.md). World and body axes: the person faces
 body −y, their right side is body −x, up is body +z. The chest is the (static) base.
 
 One primitive per link. In stock PyBullet (3.2.7) a moving link with a compound collision shape

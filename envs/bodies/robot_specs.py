@@ -1,10 +1,10 @@
 """Robot descriptions as data: Sawyer, Jaco (j2s7s300), Baxter, PR2 and Panda.
 
-Arm chains follow the joint tables of ``reference/robot-kinematics.md`` (origins, axes,
+Arm chains follow the robots' published joint tables (origins, axes,
 limits, masses); collision shapes are primitives sized from the tables' collision column.
 Bodies (pedestals, torsos) and grippers are our own primitive models.  Per-task data
 (gripper openings, end-effector orientations, base offsets) follow
-``reference/assistive-envs.md`` sections 1.4, 1.6 and 1.7.  Left arms of the two-armed
+Assistive Gym's robot set-up (docs/environments.md).  Left arms of the two-armed
 robots are mirror images of the right arm (:func:`mirror`).
 """
 from __future__ import annotations

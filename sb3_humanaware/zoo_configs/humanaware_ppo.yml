@@ -1,18 +1,17 @@
-# HumanAwarePPO (anticipation + utility), rl-zoo format; see docs/humanaware_ppo.md.
-# Starting point: method.md §3 (4000-step rollouts, gamma 0.99, GAE 0.95, clip 0.2, 64-64 tanh, log-std -0.5,
-# 2.4M steps). Our choice, not a tuned result: SB3 minibatches (250 x 10 epochs) instead of the authors'
-# 80 full-batch steps. Since 0.5.0: normalisation (the preset study) and feedback: both; 0.4.0's settings are the
-# `paper` preset (humanaware_ppo_paper.yml, --config paper). Every key except the zoo's own is a HumanAwarePPO
-# constructor argument.
+# HumanAwarePPO (anticipation + utility), rl-zoo format: the tuned preset (docs/humanaware_ppo.md).
+# PPO settings: the authors' 4000-step rollouts, gamma 0.99, GAE 0.95, clip 0.2, 64-64 tanh, log-std -0.5, with SB3
+# minibatches (250 x 10 epochs) instead of 80 full-batch steps; VecNormalize and a linear learning-rate schedule from
+# the preset study. The method's own settings are the `paper` preset (humanaware_ppo_paper.yml, --config paper).
+# Every key except the zoo's own is a HumanAwarePPO constructor argument.
 default: &defaults
   n_timesteps: !!float 2.4e6
   policy: MlpPolicy
-  n_envs: 2  # SubprocVecEnv workers (sb3_humanaware.zoo picks them), the person batched above
-  n_steps: 2000  # per env: 4000 steps per rollout in all, as method.md §3
+  n_envs: 2  # SubprocVecEnv workers (the zoo entry point picks them), the person batched above
+  n_steps: 2000  # per env: 4000 steps per rollout in all, as the authors' code
   batch_size: 250
   n_epochs: 10
-  # annealed linearly to 0 over n_timesteps since 0.6.0 (rl-zoo's lin_ schedule; the 1M preset study in
-  # docs/benchmarks.md): the same PPO settings in ppo, ppo_coopt and humanaware_ppo, so that they compare fairly
+  # annealed linearly to 0 over n_timesteps (rl-zoo's lin_ schedule; the preset study in docs/benchmarks.md):
+  # the same PPO settings in ppo, ppo_coopt and humanaware_ppo, so that they compare fairly
   learning_rate: lin_3e-4
   gamma: 0.99
   gae_lambda: 0.95
@@ -23,26 +22,28 @@ default: &defaults
   normalize: true
   anticipation: true
   utility: true
-  foresight: dynamic
-  predictor: mlp
-  anticipation_interval: 5
-  utility_interval: 5
-  feedback: both  # demonstrations and the person's answers (docs/benchmarks.md); replay: the paper's passive inference
-  merge: power
-  merge_ratio: 1.0
-  preference_prior: nonnegative
-  rationality: inferred
-  preference_scale: 1.0
-  preference_max_spread: 1.0
+  anticipation_kwargs:
+    foresight: dynamic
+    architecture: mlp
+    interval: 5
+  utility_kwargs:
+    interval: 5
+    feedback: both  # demonstrations and the person's answers (docs/benchmarks.md); replay: the paper's passive inference
+    merge: power
+    merge_ratio: 1.0
+    prior: nonnegative
+    rationality: inferred
+    preference_scale: 1.0
+    preference_max_spread: 1.0
   env_kwargs:
     preference: setting1
   env_wrapper:
-    - sb3_humanaware.wrappers.HumanInTheLoop:
+    - sb3_humanaware.HumanInTheLoop:
         human: batched
         reward_mode: estimated
         history_length: 10
   vec_env_wrapper:
-    - sb3_humanaware.vec_env.BatchedHuman:
+    - sb3_humanaware.BatchedHuman:
         human: co-trained
 
 humanaware/FeedingSawyer-v0: *defaults

@@ -1,13 +1,13 @@
-# HumanAwarePPO's "paper" preset (--config paper): the method's settings as 0.4.0 shipped them, with the
-# paper's passive, interaction-only inference (feedback: replay). rl-zoo format; see docs/humanaware_ppo.md.
-# Starting point: method.md §3 (4000-step rollouts, gamma 0.99, GAE 0.95, clip 0.2, 64-64 tanh, log-std -0.5,
-# 2.4M steps). Our choice, not a tuned result: SB3 minibatches (250 x 10 epochs) instead of the authors'
-# 80 full-batch steps. Every key except the zoo's own is a HumanAwarePPO constructor argument.
+# HumanAwarePPO's "paper" preset (--config paper): the method's settings, with the paper's passive,
+# interaction-only inference (feedback: replay), no normalisation and a constant learning rate. rl-zoo format.
+# PPO settings: the authors' 4000-step rollouts, gamma 0.99, GAE 0.95, clip 0.2, 64-64 tanh, log-std -0.5, with SB3
+# minibatches (250 x 10 epochs) instead of 80 full-batch steps. Every key except the zoo's own is a HumanAwarePPO
+# constructor argument.
 default: &defaults
   n_timesteps: !!float 2.4e6
   policy: MlpPolicy
-  n_envs: 2  # SubprocVecEnv workers (sb3_humanaware.zoo picks them), the person batched above
-  n_steps: 2000  # per env: 4000 steps per rollout in all, as method.md §3
+  n_envs: 2  # SubprocVecEnv workers (the zoo entry point picks them), the person batched above
+  n_steps: 2000  # per env: 4000 steps per rollout in all, as the authors' code
   batch_size: 250
   n_epochs: 10
   learning_rate: !!float 3e-4
@@ -17,26 +17,28 @@ default: &defaults
   ent_coef: 0.0
   anticipation: true
   utility: true
-  foresight: dynamic
-  predictor: mlp
-  anticipation_interval: 5
-  utility_interval: 5
-  feedback: replay
-  merge: power
-  merge_ratio: 1.0
-  preference_prior: nonnegative
-  rationality: inferred
-  preference_scale: 1.0
-  preference_max_spread: 1.0
+  anticipation_kwargs:
+    foresight: dynamic
+    architecture: mlp
+    interval: 5
+  utility_kwargs:
+    interval: 5
+    feedback: replay  # the paper's passive, interaction-only inference
+    merge: power
+    merge_ratio: 1.0
+    prior: nonnegative
+    rationality: inferred
+    preference_scale: 1.0
+    preference_max_spread: 1.0
   env_kwargs:
     preference: setting1
   env_wrapper:
-    - sb3_humanaware.wrappers.HumanInTheLoop:
+    - sb3_humanaware.HumanInTheLoop:
         human: batched
         reward_mode: estimated
         history_length: 10
   vec_env_wrapper:
-    - sb3_humanaware.vec_env.BatchedHuman:
+    - sb3_humanaware.BatchedHuman:
         human: co-trained
 
 humanaware/FeedingSawyer-v0: *defaults

@@ -1,4 +1,4 @@
-# MADDPG (ours, sb3_humanaware/maddpg.py): per-agent centralised critics on each agent's own reward, on the
+# MADDPG (ours, sb3_humanaware/maddpg/): per-agent centralised critics on each agent's own reward, on the
 # PettingZoo view. The authors' MADDPG pieces: actor lr 3e-4, critic lr 1e-3, batch 512; the rest is ours.
 default: &defaults
   n_timesteps: !!float 2.4e6

@@ -1,15 +1,15 @@
 # PPO co-opt (oracle): the robot gets the person's own reward, task + true preference. Not a fair
 # baseline (it reads the hidden weights through its reward); it bounds what the method can reach.
-# PPO settings as ppo.yml (normalised since 0.5.0; 0.4.0's: --config paper).
+# The same PPO settings as ppo.yml; the method's settings are the `paper` preset (ppo_coopt_paper.yml).
 default: &defaults
   n_timesteps: !!float 2.4e6
   policy: MlpPolicy
-  n_envs: 2  # SubprocVecEnv workers (sb3_humanaware.zoo picks them), the person batched above
-  n_steps: 2000  # per env: 4000 steps per rollout in all, as method.md §3
+  n_envs: 2  # SubprocVecEnv workers (the zoo entry point picks them), the person batched above
+  n_steps: 2000  # per env: 4000 steps per rollout in all, as the authors' code
   batch_size: 250
   n_epochs: 10
-  # annealed linearly to 0 over n_timesteps since 0.6.0 (rl-zoo's lin_ schedule; the 1M preset study in
-  # docs/benchmarks.md): the same PPO settings in ppo, ppo_coopt and humanaware_ppo, so that they compare fairly
+  # annealed linearly to 0 over n_timesteps (rl-zoo's lin_ schedule; the preset study in docs/benchmarks.md):
+  # the same PPO settings in ppo, ppo_coopt and humanaware_ppo, so that they compare fairly
   learning_rate: lin_3e-4
   gamma: 0.99
   gae_lambda: 0.95
@@ -22,16 +22,16 @@ default: &defaults
   env_kwargs:
     preference: setting1
   env_wrapper:
-    - sb3_humanaware.wrappers.HumanInTheLoop:
+    - sb3_humanaware.HumanInTheLoop:
         human: batched
         reward_mode: coopt
         history_length: 0
   vec_env_wrapper:
-    - sb3_humanaware.vec_env.BatchedHuman:
+    - sb3_humanaware.BatchedHuman:
         human: co-trained
   callback:
-    - sb3_humanaware.callbacks.HumanCoTraining
-    - sb3_humanaware.callbacks.EpisodeMetrics
+    - sb3_humanaware.HumanCoTraining
+    - sb3_humanaware.common.episode_metrics.EpisodeMetrics
 
 humanaware/FeedingSawyer-v0: *defaults
 humanaware/FeedingJaco-v0: *defaults

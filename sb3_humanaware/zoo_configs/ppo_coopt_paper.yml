@@ -1,11 +1,11 @@
-# The "paper" preset (--config paper): the method's PPO settings as 0.4.0 shipped them.
+# The "paper" preset (--config paper): the method's PPO settings (no normalisation, constant learning rate).
 # PPO co-opt (oracle): the robot gets the person's own reward, task + true preference. Not a fair
 # baseline (it reads the hidden weights through its reward); it bounds what the method can reach.
 default: &defaults
   n_timesteps: !!float 2.4e6
   policy: MlpPolicy
-  n_envs: 2  # SubprocVecEnv workers (sb3_humanaware.zoo picks them), the person batched above
-  n_steps: 2000  # per env: 4000 steps per rollout in all, as method.md §3
+  n_envs: 2  # SubprocVecEnv workers (the zoo entry point picks them), the person batched above
+  n_steps: 2000  # per env: 4000 steps per rollout in all, as the authors' code
   batch_size: 250
   n_epochs: 10
   learning_rate: !!float 3e-4
@@ -17,16 +17,16 @@ default: &defaults
   env_kwargs:
     preference: setting1
   env_wrapper:
-    - sb3_humanaware.wrappers.HumanInTheLoop:
+    - sb3_humanaware.HumanInTheLoop:
         human: batched
         reward_mode: coopt
         history_length: 0
   vec_env_wrapper:
-    - sb3_humanaware.vec_env.BatchedHuman:
+    - sb3_humanaware.BatchedHuman:
         human: co-trained
   callback:
-    - sb3_humanaware.callbacks.HumanCoTraining
-    - sb3_humanaware.callbacks.EpisodeMetrics
+    - sb3_humanaware.HumanCoTraining
+    - sb3_humanaware.common.episode_metrics.EpisodeMetrics
 
 humanaware/FeedingSawyer-v0: *defaults
 humanaware/FeedingJaco-v0: *defaults

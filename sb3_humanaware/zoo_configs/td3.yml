@@ -1,5 +1,5 @@
 # TD3 on the misaligned reward with a co-trained (PPO) person. Fujimoto et al.'s stock settings
-# (method.md §4): 256-256 ReLU, lr 3e-4, batch 256, tau 0.005, policy delay 2, target noise 0.2 clipped
+# (as the authors use them): 256-256 ReLU, lr 3e-4, batch 256, tau 0.005, policy delay 2, target noise 0.2 clipped
 # at 0.5, exploration noise 0.1, 25k random warm-up steps, 1M replay.
 default: &defaults
   n_timesteps: !!float 2.4e6
@@ -19,13 +19,13 @@ default: &defaults
   env_kwargs:
     preference: setting1
   env_wrapper:
-    - sb3_humanaware.wrappers.HumanInTheLoop:
+    - sb3_humanaware.HumanInTheLoop:
         human: co-trained
         reward_mode: misaligned
         history_length: 0
   callback:
-    - sb3_humanaware.callbacks.HumanCoTraining
-    - sb3_humanaware.callbacks.EpisodeMetrics
+    - sb3_humanaware.HumanCoTraining
+    - sb3_humanaware.common.episode_metrics.EpisodeMetrics
 
 humanaware/FeedingSawyer-v0: *defaults
 humanaware/FeedingJaco-v0: *defaults

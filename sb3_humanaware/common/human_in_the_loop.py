@@ -3,7 +3,7 @@
 The robot gets a flat Box observation (so ``PPO("MlpPolicy", env)`` works) and a reward chosen by
 ``reward_mode``; at episode end ``info`` carries the paper's metrics. The person's policy acts either
 inside ``step`` (a single env, or any VecEnv), or, with ``human="batched"``, once per vector step for all
-envs in a :class:`~sb3_humanaware.vec_env.BatchedHuman` above the VecEnv (the default of ``HumanAwarePPO``
+envs in a :class:`~sb3_humanaware.common.vec_env.BatchedHuman` above the VecEnv (the default of ``HumanAwarePPO``
 and the shipped configs). Wrap the env *outside* its TimeLimit (as ``gym.make`` returns it) and inside
 SB3's Monitor, e.g. ``make_vec_env(factory, monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})``.
 
@@ -24,8 +24,8 @@ from gymnasium import spaces
 from humanaware_envs.preferences import PREFERENCE_FEATURES
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_humanaware.human import CoTrainedHuman, HumanPolicy, HumanTransition, make_human
-from sb3_humanaware.layout import ObservationLayout, task_joints
+from sb3_humanaware.common.humans import CoTrainedHuman, HumanPolicy, HumanTransition, make_human
+from sb3_humanaware.common.layout import ObservationLayout, task_joints
 
 REWARD_MODES = ("misaligned", "coopt", "estimated")
 HISTORY_LENGTH = 10
@@ -70,7 +70,7 @@ class HumanInTheLoop(gym.Wrapper):
     """Turn a two-agent env (Dict spaces keyed ``robot``/``human``) into the robot's single-agent env.
 
     **Observation**: a flat ``float32`` Box, ``[robot obs | history | step / episode_steps]``
-    (:class:`~sb3_humanaware.layout.ObservationLayout`, in :attr:`layout`). The history holds the last
+    (:class:`~sb3_humanaware.common.layout.ObservationLayout`, in :attr:`layout`). The history holds the last
     ``history_length`` frames of ``[robot joint angles | human joint angles]``, oldest first, the current
     one last; at an episode's start every slot repeats its first frame. ``history_length=0`` leaves the
     robot observation alone, as the paper's baselines saw it.
@@ -89,21 +89,22 @@ class HumanInTheLoop(gym.Wrapper):
     SB3's success rate. With a co-trained human every step carries ``info["human_transition"]``.
 
     **The person**: a policy that acts inside :meth:`step`, or ``human="batched"``: then the person's policy runs in a
-    :class:`~sb3_humanaware.vec_env.BatchedHuman` above the VecEnv, this env steps two-agent actions
+    :class:`~sb3_humanaware.common.vec_env.BatchedHuman` above the VecEnv, this env steps two-agent actions
     ``{"robot": a_r, "human": a_h}`` and observes ``{"robot": flat observation, "human": the person's observation}``
     (the BatchedHuman shows the robot's part alone); everything else (history, rewards, metrics, seeds) stays here.
 
     **Episode seeds**: every episode starts from ``env.reset(seed=episode_seed)`` of the two-agent env: the seed
     given to :meth:`reset`, or (auto-resets) one drawn from a generator seeded by the last given seed. The
     reset info and the last step's info carry ``episode_seed``, so an episode can be replayed from the same
-    start (e.g. with the same robot actions and another person, :class:`~sb3_humanaware.utility.UtilityInference`).
+    start (e.g. with the same robot actions and another person, as the utility module's replays do). Every step's
+    info carries the robot's action as the env applied it, ``info["robot_action"]``, for such replays.
     The person's noise in an episode comes from :func:`person_rng` of its seed, here or batched.
 
     The true weights reach only the human's reward and these metrics, never the observation.
 
     :param env: the two-agent env, e.g. ``gym.make("humanaware/FeedingSawyer-v0")``.
     :param human: ``"co-trained"``, ``"frozen:<path>"``, ``"scripted"``, ``"still"``, a
-        :class:`~sb3_humanaware.human.HumanPolicy`, or ``"batched"`` (the person acts in a BatchedHuman).
+        :class:`~sb3_humanaware.common.humans.HumanPolicy`, or ``"batched"`` (the person acts in a BatchedHuman).
     :param reward_mode: one of :data:`REWARD_MODES`.
     :param history_length: k, frames of joint history (0: none, and no step entry).
     :param episode_steps: the episode length T that normalises the step entry; by default
@@ -185,7 +186,7 @@ class HumanInTheLoop(gym.Wrapper):
         """Give the co-trained human the learner's latest parameters (a numpy state dict)."""
         if self.batched_person:
             raise TypeError("this env's person acts in a BatchedHuman above the VecEnv: give it the parameters there "
-                            "(sb3_humanaware.vec_env.push_human_parameters(venv, parameters))")
+                            "(sb3_humanaware.common.vec_env.push_human_parameters(venv, parameters))")
         if not isinstance(self.human, CoTrainedHuman):
             raise TypeError(f"set_human_parameters needs a co-trained human, this env's is {type(self.human).__name__}")
         self.human.set_parameters(parameters)
@@ -226,6 +227,7 @@ class HumanInTheLoop(gym.Wrapper):
         space = self.env.action_space["human"]
         env_action = {"robot": action, "human": np.clip(human_action, space.low, space.high)}
         obs, task_reward, terminated, truncated, info = self.env.step(env_action)
+        info["robot_action"] = np.array(action, dtype=np.float32)
 
         self._steps += 1
         if self.layout.has_history:

@@ -1,7 +1,7 @@
 """The anticipation module: a motion predictor of the person's next joint angles, its data and its training.
 
 The predictor reads the last k frames of ``[robot joints | human joints]`` (the history in the
-robot's observation, :class:`~sb3_humanaware.layout.ObservationLayout`; the current frame last) and
+robot's observation, :class:`~sb3_humanaware.common.layout.ObservationLayout`; the current frame last) and
 predicts the person's joints at the next ``horizon`` steps. Two architectures:
 
 - ``"mlp"`` (default): a 2 × 256 ReLU MLP on the whole normalised window. The windows are short
@@ -9,7 +9,7 @@ predicts the person's joints at the next ``horizon`` steps. Two architectures:
   trains in a few seconds per round on one CPU core, which keeps HumanAwarePPO near PPO's wall time.
 - ``"transformer"``: an encoder over one token per person and frame (a person embedding and a learned
   position embedding added), read out from the person's tokens. ``predictor_kwargs`` select the
-  paper's sizes: ``d_model=256, n_heads=8, d_ff=1024, n_layers=3`` (method.md §1.1; the defaults are
+  paper's sizes: ``d_model=256, n_heads=8, d_ff=1024, n_layers=3`` (the authors' code; the defaults are
   smaller: 64, 4, 128, 2).
 
 Both predict per-step displacements of the person's joints from the last observed frame, cumulated
@@ -31,14 +31,11 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.callbacks import BaseCallback
 from torch import nn
 
-from sb3_humanaware.callbacks import rollout_index
-from sb3_humanaware.layout import ObservationLayout
+from sb3_humanaware.common.layout import ObservationLayout
+from sb3_humanaware.humanaware_ppo.settings import ARCHITECTURES, HORIZON, AnticipationSettings
 
-HORIZON = 10
-PREDICTORS = ("mlp", "transformer")
 #: The paper's dynamic foresight: (last episode step of the phase, frames ahead).
 DYNAMIC_FORESIGHT = ((49, 10), (100, 8), (math.inf, 5))
 
@@ -57,15 +54,6 @@ def foresight_rows(steps: th.Tensor, foresight: str | int, horizon: int = HORIZO
             ahead = th.where(steps <= last_step, th.full_like(steps, frames), ahead)
         return ahead.clamp(max=horizon) - 1
     return th.full_like(steps, int(foresight) - 1)
-
-
-def check_foresight(foresight: Any, horizon: int = HORIZON) -> str | int:
-    """Validate a foresight setting: ``"dynamic"``, 0 (the current true joints, no prediction) or 1 … horizon."""
-    if foresight == "dynamic":
-        return foresight
-    if isinstance(foresight, (int, np.integer)) and not isinstance(foresight, bool) and 0 <= foresight <= horizon:
-        return int(foresight)
-    raise ValueError(f"foresight must be 'dynamic' or an integer in 0..{horizon} (0: true current joints), got {foresight!r}")
 
 
 def unwrap_angles(frames: th.Tensor) -> th.Tensor:
@@ -106,8 +94,8 @@ class MotionPredictor(nn.Module):
         n_layers: int = 2,
     ) -> None:
         super().__init__()
-        if architecture not in PREDICTORS:
-            raise ValueError(f"unknown predictor architecture {architecture!r}; valid: {list(PREDICTORS)}")
+        if architecture not in ARCHITECTURES:
+            raise ValueError(f"unknown predictor architecture {architecture!r}; valid: {list(ARCHITECTURES)}")
         if history_length < 2:
             raise ValueError(f"the predictor needs a history of at least 2 frames, got {history_length}")
         self.n_robot_joints, self.n_human_joints = n_robot_joints, n_human_joints
@@ -309,62 +297,37 @@ def fit_predictor(
     return FitReport(float(loss.detach()), float(squared.mean()), float(baseline), float(hold), by_horizon, n_train, n_val)
 
 
-class AnticipationTraining(BaseCallback):
-    """Retrain HumanAwarePPO's motion predictor on windows cut from the recent rollouts.
+class PredictorTraining:
+    """The predictor's data and its fitting schedule: windows of the latest rollouts, a fit when one is due.
 
-    At each rollout's end it cuts windows (:func:`~sb3_humanaware.anticipation.make_windows`, stride 2)
-    from the rollout buffer's observations and keeps those of the last ``model.anticipation_interval``
-    rollouts (at most ``model.anticipation_windows``, the latest). The predictor trains after the first
-    rollout and then every ``anticipation_interval`` rollouts, at the start of the next rollout — i.e.
-    after PPO's ``train()``, so the observations PPO trains on are featurised by the same predictor that
-    acted on them. Logs ``anticipation/train_loss``, ``anticipation/val_mse`` (held-out, rad²),
-    ``anticipation/val_mse_constant_velocity`` and ``anticipation/val_mse_hold_last_frame`` (the baselines on the
-    same windows) and ``anticipation/val_mse_h<5|8|10>``. The held-out windows are whole episodes.
+    :meth:`add_rollout` cuts windows (:func:`make_windows`, stride 2) from a rollout's observations and keeps
+    those of the last ``settings.interval`` rollouts; :meth:`due` is true after the first rollout and then every
+    ``settings.interval`` rollouts; :meth:`fit` trains on the latest ``settings.windows`` of them, holding out
+    whole episodes. HumanAwarePPO calls these after PPO's update, so the observations PPO trained on were
+    featurised by the predictor that acted on them.
     """
 
-    def __init__(self, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        self.windows: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque()
-        self.pending = False
+    def __init__(self, predictor: MotionPredictor, optimizer: th.optim.Optimizer, settings: AnticipationSettings,
+                 layout: ObservationLayout, episode_steps: int, seed: int | None) -> None:
+        self.predictor, self.optimizer, self.settings = predictor, optimizer, settings
+        self.layout, self.episode_steps = layout, episode_steps
+        self.windows: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=settings.interval)
+        self.generator = th.Generator().manual_seed(int(seed or 0))
 
-    def _init_callback(self) -> None:
-        self.windows = deque(maxlen=self.model.anticipation_interval)
-        self.generator = th.Generator().manual_seed(int(self.model.seed or 0))
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_rollout_end(self) -> None:
-        extractor = self.model.policy.features_extractor
-        observations = self.model.rollout_buffer.observations
-        windows, labels, episodes = make_windows(observations, extractor.layout, extractor.episode_steps, stride=2,
-                                                 episodes=True)
-        offset = rollout_index(self.model) * (observations.shape[0] + 1) * observations.shape[1]  # unique per rollout
+    def add_rollout(self, observations: np.ndarray, rollout: int) -> None:
+        """Cut and keep the windows of rollout number ``rollout`` (1 for the first); observations ``(n_steps, n_envs, obs)``."""
+        windows, labels, episodes = make_windows(observations, self.layout, self.episode_steps, stride=2, episodes=True)
+        offset = rollout * (observations.shape[0] + 1) * observations.shape[1]  # episode ids unique per rollout
         self.windows.append((windows, labels, episodes + offset))
-        self.pending = (rollout_index(self.model) - 1) % self.model.anticipation_interval == 0
 
-    def _on_rollout_start(self) -> None:
-        if self.pending:
-            self._fit()
+    def due(self, rollout: int) -> bool:
+        """Whether the predictor is fitted after rollout number ``rollout``."""
+        return (rollout - 1) % self.settings.interval == 0
 
-    def _on_training_end(self) -> None:
-        if self.pending:
-            self._fit()
-
-    def _fit(self) -> None:
-        self.pending = False
-        windows, labels, episodes = (np.concatenate(parts)[-self.model.anticipation_windows:] for parts in zip(*self.windows))
+    def fit(self) -> FitReport | None:
+        """Fit on the kept windows (None: fewer than two windows)."""
+        windows, labels, episodes = (np.concatenate(parts)[-self.settings.windows:] for parts in zip(*self.windows))
         if len(windows) < 2:
-            return
-        report = fit_predictor(
-            self.model.anticipation_model, self.model.anticipation_optimizer, windows, labels,
-            epochs=self.model.anticipation_epochs, batch_size=self.model.anticipation_batch_size, generator=self.generator,
-            episodes=episodes,
-        )
-        self.logger.record("anticipation/train_loss", report.train_loss)
-        self.logger.record("anticipation/val_mse", report.val_mse)
-        self.logger.record("anticipation/val_mse_constant_velocity", report.val_mse_constant_velocity)
-        self.logger.record("anticipation/val_mse_hold_last_frame", report.val_mse_hold_last_frame)
-        for horizon, mse in report.val_mse_by_horizon.items():
-            self.logger.record(f"anticipation/val_mse_h{horizon}", mse)
-        self.logger.record("anticipation/windows", report.n_train + report.n_val)
+            return None
+        return fit_predictor(self.predictor, self.optimizer, windows, labels, epochs=self.settings.epochs,
+                             batch_size=self.settings.batch_size, generator=self.generator, episodes=episodes)

@@ -1,13 +1,13 @@
 """The person's policies: co-trained (an SB3 PPO learner), frozen (a saved policy), scripted, still.
 
 A :class:`HumanPolicy` maps the person's own observation (``obs["human"]`` of the two-agent env)
-to an action. :class:`~sb3_humanaware.wrappers.BatchedHuman` runs it once per vector step for all envs
-of a VecEnv, in the main process (:meth:`HumanPolicy.act_batch`); :class:`~sb3_humanaware.wrappers.HumanInTheLoop`
+to an action. :class:`~sb3_humanaware.common.human_in_the_loop.BatchedHuman` runs it once per vector step for all envs
+of a VecEnv, in the main process (:meth:`HumanPolicy.act_batch`); :class:`~sb3_humanaware.common.human_in_the_loop.HumanInTheLoop`
 can also run it inside one env's step (a batch of one). Choose one by name with :func:`make_human`:
 
 - ``"co-trained"``: :class:`CoTrainedHuman`, a copy of a PPO learner's actor and critic. It acts and
   records a :class:`HumanTransition` per step; the learner itself lives in the main process
-  (:class:`~sb3_humanaware.callbacks.HumanCoTraining`) and sends it new parameters.
+  (:class:`~sb3_humanaware.common.co_training.HumanCoTraining`) and sends it new parameters.
 - ``"frozen:<path>"``: :class:`FrozenHuman`, a PPO policy loaded from a zip file (e.g. one that
   ``HumanCoTraining`` saved).
 - ``"scripted"``: :class:`ScriptedHuman`, a deterministic heuristic person.
@@ -35,9 +35,9 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import ConstantSchedule
 
-from sb3_humanaware.layout import task_joints
+from sb3_humanaware.common.layout import task_joints
 
-#: The human learner's network (method.md §3): separate 64-64 tanh actor and critic, log-std starting at
+#: The human learner's network (the authors' code): separate 64-64 tanh actor and critic, log-std starting at
 #: -0.5, and a critic that learns 1e-3 / 3e-4 times faster than the actor (the method's two learning rates).
 HUMAN_POLICY_KWARGS: dict[str, Any] = {
     "net_arch": {"pi": [64, 64], "vf": [64, 64]},
@@ -261,7 +261,7 @@ class FrozenHuman(PolicyHuman):
     """A saved human policy that no longer learns: the policy of a PPO zip file.
 
     :param path: the zip (``.zip`` may be left out, as in SB3), e.g. the ``human.zip`` that
-        :class:`~sb3_humanaware.callbacks.HumanCoTraining` saves.
+        :class:`~sb3_humanaware.common.co_training.HumanCoTraining` saves.
     :param deterministic: act with the mean action; by default actions are sampled, as in the paper's evaluation.
     """
 
@@ -281,7 +281,7 @@ class CoTrainedHuman(PolicyHuman):
     """The acting copy of a co-trained human: a PPO actor-critic whose parameters come from the learner.
 
     It samples actions, records their log-probabilities and values (:meth:`decide`), and is updated with
-    :meth:`set_parameters` by :class:`~sb3_humanaware.callbacks.HumanCoTraining`. Until the first update
+    :meth:`set_parameters` by :class:`~sb3_humanaware.common.co_training.HumanCoTraining`. Until the first update
     it acts with an untrained policy and warns once.
 
     :param observation_space: the human's observation space.

@@ -1,24 +1,29 @@
-"""The features extractor that feeds the anticipation module's prediction to the robot policy.
+"""HumanAwarePPO's policy: SB3's actor-critic whose features extractor feeds it the anticipated human joints.
 
-Input: the flat observation of :class:`~sb3_humanaware.wrappers.HumanInTheLoop` (robot obs | history |
-step). Output: ``[robot obs | the person's joints, f frames ahead]``, the paper's policy input
-(25 + 4 in Feeding). f follows the foresight setting (:func:`~sb3_humanaware.anticipation.foresight_rows`);
-``foresight=0`` appends the person's current true joints instead (the ablation that isolates what the
-prediction adds); ``anticipation=False`` gives the robot observation alone (the baselines' input).
+:class:`AnticipationExtractor` reads the flat observation of
+:class:`~sb3_humanaware.common.human_in_the_loop.HumanInTheLoop` (robot obs | history | step) and returns
+``[robot obs | the person's joints, f frames ahead]``, the paper's policy input (25 + 4 in Feeding). f follows
+the foresight setting (:func:`~sb3_humanaware.humanaware_ppo.anticipation.foresight_rows`); ``foresight=0``
+appends the person's current true joints instead (the ablation that isolates what the prediction adds);
+``anticipation=False`` gives the robot observation alone (the baselines' input).
 
-The predictor is owned by :class:`~sb3_humanaware.ppo.HumanAwarePPO` and handed in with
+The predictor is owned by :class:`~sb3_humanaware.HumanAwarePPO` and handed in with
 :meth:`AnticipationExtractor.attach_predictor`; the extractor keeps a plain reference, so the predictor is
 not a submodule: SB3's orthogonal init, PPO's optimiser and PPO's gradients never touch it (it runs under
 ``no_grad``), and it is saved on its own.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import torch as th
+from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-from sb3_humanaware.anticipation import HORIZON, MotionPredictor, check_foresight, foresight_rows
-from sb3_humanaware.layout import ObservationLayout
+from sb3_humanaware.common.layout import ObservationLayout
+from sb3_humanaware.humanaware_ppo.anticipation import MotionPredictor, foresight_rows
+from sb3_humanaware.humanaware_ppo.settings import HORIZON, check_foresight
 
 
 class AnticipationExtractor(BaseFeaturesExtractor):
@@ -87,3 +92,23 @@ class AnticipationExtractor(BaseFeaturesExtractor):
             predicted = self._predictor(frames)  # (batch, horizon, n_human)
         ahead = predicted.gather(1, self.rows[steps][:, :, None].expand(-1, 1, predicted.shape[2]))
         return th.cat([robot, ahead[:, 0]], dim=1)
+
+
+class HumanAwareActorCriticPolicy(ActorCriticPolicy):
+    """``ActorCriticPolicy`` whose features extractor defaults to :class:`AnticipationExtractor`.
+
+    Its ``features_extractor_kwargs`` (the observation layout, foresight) are filled in by
+    :class:`~sb3_humanaware.HumanAwarePPO` from the env.
+    """
+
+    def __init__(self, *args: Any, features_extractor_class: type = AnticipationExtractor, **kwargs: Any) -> None:
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+    def attach_predictor(self, predictor: MotionPredictor) -> None:
+        """Hand the predictor to every anticipation extractor of the policy (shared or separate)."""
+        for extractor in (self.features_extractor, self.pi_features_extractor, self.vf_features_extractor):
+            if isinstance(extractor, AnticipationExtractor):
+                extractor.attach_predictor(predictor)
+
+
+MlpPolicy = HumanAwareActorCriticPolicy

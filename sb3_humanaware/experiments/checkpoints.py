@@ -1,6 +1,6 @@
 """Checkpoints that survive interruption: the robot, the person and the normalisation statistics, at one step count.
 
-:class:`RunCheckpoint` (added by :mod:`sb3_humanaware.zoo` in place of rl_zoo3's ``CheckpointCallback``) saves
+:class:`RunCheckpoint` (added by :mod:`sb3_humanaware.experiments.zoo` in place of rl_zoo3's ``CheckpointCallback``) saves
 a checkpoint every ``save_freq`` steps at a rollout boundary, and when the process receives SIGINT (Ctrl-C)
 or SIGTERM: it then saves at the current step and stops training, and the zoo raises
 :class:`TrainingInterrupted` instead of saving a final model (a signal at the budget's last step lets the run
@@ -33,7 +33,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_humanaware.files import atomic_directory
+from sb3_humanaware.common.files import atomic_directory
 
 MANIFEST = "checkpoint.json"
 MODEL = "model.zip"

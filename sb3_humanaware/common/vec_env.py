@@ -10,13 +10,17 @@ workers) keep everything else per env: joint history, rewards, episode metrics a
     VecEnv.step_wait ──> obs {"robot": (n, obs), "human": (n, d)} ──> BatchedHuman ──> robot obs (n, obs),
         infos[i]["terminal_observation"] = its robot part; infos[i]["human_transition"] (co-trained person)
 
-The person's weights live in one process, so :class:`~sb3_humanaware.callbacks.HumanCoTraining` updates
+The person's weights live in one process, so :class:`~sb3_humanaware.common.co_training.HumanCoTraining` updates
 them in place (:func:`push_human_parameters`) and Dummy and Subproc runs are step for step the same.
 :func:`make_human_vec_env` builds the whole stack; ``HumanAwarePPO`` and the shipped configs use it.
 """
 from __future__ import annotations
 
+import ast
+import multiprocessing
+import sys
 from functools import partial
+from pathlib import Path
 from typing import Any, Mapping
 
 import gymnasium as gym
@@ -24,11 +28,19 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper, unwrap_vec_wrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from sb3_humanaware.human import CoTrainedHuman, HumanPolicy, HumanTransition, make_human
-from sb3_humanaware.wrappers import BATCHED, EPISODE_METRIC_KEYS, HISTORY_LENGTH, HumanInTheLoop, person_rng
+from sb3_humanaware.common.human_in_the_loop import (
+    BATCHED,
+    EPISODE_METRIC_KEYS,
+    HISTORY_LENGTH,
+    HumanInTheLoop,
+    person_rng,
+)
+from sb3_humanaware.common.humans import CoTrainedHuman, HumanPolicy, HumanTransition, make_human
 
 
 class BatchedHuman(VecEnvWrapper):
@@ -37,17 +49,17 @@ class BatchedHuman(VecEnvWrapper):
     Wrap a VecEnv of ``HumanInTheLoop(..., human="batched")`` envs directly (VecNormalize and other wrappers go
     above it). It shows the robot's side alone: the flat observation and the robot's action space, so
     ``PPO("MlpPolicy", venv)`` works. Per env it keeps the last human observation, whether it starts an
-    episode, and the person's noise generator, :func:`~sb3_humanaware.wrappers.person_rng` of the episode's
+    episode, and the person's noise generator, :func:`~sb3_humanaware.common.human_in_the_loop.person_rng` of the episode's
     seed (the one ``HumanInTheLoop`` reports in the reset info), so the person acts as it would inside each env.
     Episodes end by success (terminated) or time limit (truncated); the VecEnv's auto-reset observation goes
     on, and ``infos[i]["terminal_observation"]`` holds the robot's part of the last one, for SB3's bootstrap.
 
     A co-trained person's steps go into ``infos[i]["human_transition"]``, as ``HumanInTheLoop`` puts them, for
-    :class:`~sb3_humanaware.callbacks.HumanCoTraining`.
+    :class:`~sb3_humanaware.common.co_training.HumanCoTraining`.
 
     :param venv: a VecEnv of ``HumanInTheLoop(..., human="batched")`` envs (each may be inside a Monitor).
     :param human: ``"co-trained"``, ``"frozen:<path>"``, ``"scripted"``, ``"still"`` or a
-        :class:`~sb3_humanaware.human.HumanPolicy` (a policy without a batched ``act_batch``, such as the scripted
+        :class:`~sb3_humanaware.common.humans.HumanPolicy` (a policy without a batched ``act_batch``, such as the scripted
         and still persons, acts env by env; the scripted person needs only the human observation).
     """
 
@@ -179,7 +191,7 @@ def make_human_vec_env(
         main process only works too, as in rl_zoo3).
     :param n_envs: envs; 2 by default (both cores of a 2-core machine).
     :param human: the person (see :class:`BatchedHuman`).
-    :param reward_mode: the robot's reward (see :class:`~sb3_humanaware.wrappers.HumanInTheLoop`).
+    :param reward_mode: the robot's reward (see :class:`~sb3_humanaware.common.human_in_the_loop.HumanInTheLoop`).
     :param history_length: frames of joint history in the robot's observation.
     :param env_kwargs: keyword arguments of ``gym.make``.
     :param seed: env i's first episode starts from seed + i.
@@ -188,6 +200,64 @@ def make_human_vec_env(
     if vec_env_cls is None:
         vec_env_cls = SubprocVecEnv if n_envs > 1 else DummyVecEnv
     factory = partial(_batched_person_env, gym.spec(env_id), dict(env_kwargs or {}), reward_mode, history_length)
-    venv = make_vec_env(factory, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls,
+    vec_env_kwargs = {"start_method": worker_start_method()} if issubclass(vec_env_cls, SubprocVecEnv) else None
+    venv = make_vec_env(factory, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls, vec_env_kwargs=vec_env_kwargs,
                         monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
     return BatchedHuman(venv, human)
+
+
+def worker_start_method() -> str:
+    """How SubprocVecEnv workers start: SB3's ``forkserver`` where a worker may import the user's main module again
+    (there is none: a notebook, ``python -c``; or the call sits under ``if __name__ == "__main__":``), else ``fork``,
+    which imports nothing again, so that a plain script (or one read from stdin) needs no main guard."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is None or _inside_main_guard(main, path):
+        return "forkserver"
+    if "fork" not in multiprocessing.get_all_start_methods():
+        raise RuntimeError("the env workers (SubprocVecEnv) import your script again on this platform: put the training "
+                           "under `if __name__ == \"__main__\":`, or pass n_envs=1 (one env, no workers)")
+    return "fork"
+
+
+def _inside_main_guard(main: Any, path: str) -> bool:
+    """Whether the main module's top-level code now runs inside an ``if __name__ == "__main__":`` block."""
+    frame = sys._getframe(1)
+    line = None
+    while frame is not None:
+        if frame.f_globals is main.__dict__ and frame.f_code.co_name == "<module>":
+            line = frame.f_lineno
+        frame = frame.f_back
+    try:
+        tree = ast.parse(Path(path).read_text())
+    except (OSError, SyntaxError, ValueError):
+        return False
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and _is_main_test(node.test) and line is not None \
+                and node.lineno <= line <= (node.end_lineno or node.lineno):
+            return True
+    return False
+
+
+def _is_main_test(test: ast.expr) -> bool:
+    return isinstance(test, ast.Compare) and len(test.ops) == 1 and isinstance(test.ops[0], ast.Eq) and \
+        {ast.unparse(test.left), ast.unparse(test.comparators[0])} == {"__name__", "'__main__'"}
+
+
+def _is_two_agent(env: gym.Env) -> bool:
+    return isinstance(env.observation_space, spaces.Dict) and set(env.observation_space.spaces) == {"robot", "human"}
+
+
+def human_in_the_loop_venv(
+    env: GymEnv | str | None, n_envs: int, vec_env_cls: type[DummyVecEnv | SubprocVecEnv] | None,
+    env_kwargs: dict[str, Any], human: str, reward_mode: str, seed: int | None,
+) -> GymEnv | None:
+    """What a robot algorithm trains on, from what a user passes: an env id is made into :func:`make_human_vec_env`'s
+    stack, a two-agent env is wrapped in ``HumanInTheLoop`` with the person batched above it; wrapped envs and
+    VecEnvs are left alone."""
+    if isinstance(env, str):
+        return make_human_vec_env(env, n_envs, human, reward_mode, env_kwargs=env_kwargs, seed=seed, vec_env_cls=vec_env_cls)
+    if isinstance(env, gym.Env) and _is_two_agent(env):
+        wrapped = Monitor(HumanInTheLoop(env, human=BATCHED, reward_mode=reward_mode), info_keywords=EPISODE_METRIC_KEYS)
+        return BatchedHuman(DummyVecEnv([lambda: wrapped]), human)
+    return env

@@ -6,7 +6,7 @@ A model trained with rl-zoo's ``normalize`` saw observations scaled by the runni
 scaling, frozen, or they judge a policy on inputs it never saw. Rewards stay raw: the metrics are the
 env's own.
 
-On :class:`~sb3_humanaware.wrappers.HumanInTheLoop` envs the zoo normalises with :class:`RobotVecNormalize`:
+On :class:`~sb3_humanaware.common.human_in_the_loop.HumanInTheLoop` envs the zoo normalises with :class:`RobotVecNormalize`:
 only the robot's own observation is scaled; the joint history and the episode step stay in their units,
 because HumanAwarePPO's predictor learns from the history (its labels are later frames) and its features
 extractor reads the step back as an index. For the baselines, whose observation is the robot's alone, it is

@@ -3,7 +3,7 @@
 The person is shown two episodes, by their records [task return R, raw features Φ], and says which it
 preferred, Boltzmann-rationally on its own return U = R + w·Φ with its true weights w:
 P(first) = σ(β·(U_first − U_second)), β the rationality per task-reward unit. The weights stay here;
-only the answer (a bit) goes back to the robot's side (:func:`~sb3_humanaware.utility.ask_queries`).
+only the answer (a bit) goes back to the robot's side (:func:`~sb3_humanaware.humanaware_ppo.utility.queries.ask_queries`).
 """
 from __future__ import annotations
 

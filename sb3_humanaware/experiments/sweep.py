@@ -1,6 +1,6 @@
 """Grids of train + eval jobs on Ray: a local Ray started for the call, or an existing cluster (``address``).
 
-Every job is one :class:`~sb3_humanaware.runs.RunSpec`: it trains (or resumes) the run and evaluates it,
+Every job is one :class:`~sb3_humanaware.experiments.runs.RunSpec`: it trains (or resumes) the run and evaluates it,
 in a Ray task with one CPU, writing into the run's folder under ``runs`` (which must be a path all
 workers see), where ``sb3-humanaware table`` and ``plot`` find it.
 """
@@ -10,7 +10,7 @@ import itertools
 from pathlib import Path
 from typing import Any, Sequence
 
-from sb3_humanaware.runs import RunSpec, evaluate_run, train_run
+from sb3_humanaware.experiments.runs import RunSpec, evaluate_run, train_run
 
 
 def grid(algos: Sequence[str], envs: Sequence[str], settings: Sequence[str], seeds: Sequence[int], timesteps: int,

@@ -8,7 +8,7 @@ import imageio.v2 as imageio
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_humanaware.files import atomic_path
+from sb3_humanaware.common.files import atomic_path
 
 FORMATS = (".mp4", ".gif")
 

@@ -12,12 +12,17 @@ from pathlib import Path
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware import __version__
-from sb3_humanaware.checkpoints import TrainingInterrupted
-from sb3_humanaware.configs import ALGORITHMS, ConfigError, parse_pairs
-from sb3_humanaware.evaluation import describe_protocol, summary_markdown
-from sb3_humanaware.files import write_atomically
-from sb3_humanaware.runs import (
-    RunSpec, evaluate_run, evaluation_name, read_spec, run_evaluation_env, train_run,
+from sb3_humanaware.common.files import write_atomically
+from sb3_humanaware.experiments.checkpoints import TrainingInterrupted
+from sb3_humanaware.experiments.configs import ALGORITHMS, ConfigError, parse_pairs
+from sb3_humanaware.experiments.evaluation import describe_protocol, summary_markdown
+from sb3_humanaware.experiments.runs import (
+    RunSpec,
+    evaluate_run,
+    evaluation_name,
+    read_spec,
+    run_evaluation_env,
+    train_run,
 )
 
 PARAMS_HELP = ("hyperparameter overrides, values as Python literals (merge_ratio:0.1 utility:False net:[64,64]) or bare "
@@ -67,7 +72,7 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> None:
-    from sb3_humanaware import plots
+    from sb3_humanaware.experiments import plots
 
     folder = train_run(_spec(args, args.seed), args.runs, save_freq=args.save_freq, progress=not args.no_progress)
     record = evaluate_run(folder, episodes=args.episodes, human=args.human, deterministic=args.deterministic)
@@ -98,7 +103,7 @@ def _eval(args: argparse.Namespace) -> None:
 
 
 def _table(args: argparse.Namespace) -> None:
-    from sb3_humanaware.tables import collect, make_table
+    from sb3_humanaware.experiments.tables import collect, make_table
 
     text = make_table(args.table, collect(args.runs), strict=args.strict)
     print(text)
@@ -107,7 +112,7 @@ def _table(args: argparse.Namespace) -> None:
 
 
 def _plot(args: argparse.Namespace) -> None:
-    from sb3_humanaware import plots
+    from sb3_humanaware.experiments import plots
 
     if args.weights:
         print(plots.weight_trajectory(args.weights, args.out))
@@ -116,7 +121,7 @@ def _plot(args: argparse.Namespace) -> None:
 
 
 def _video(args: argparse.Namespace) -> None:
-    from sb3_humanaware.videos import record
+    from sb3_humanaware.experiments.videos import record
 
     _, model, env = run_evaluation_env(Path(args.run), args.human, render_mode="rgb_array")
     try:
@@ -126,7 +131,7 @@ def _video(args: argparse.Namespace) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> None:
-    from sb3_humanaware.sweep import grid, sweep
+    from sb3_humanaware.experiments.sweep import grid, sweep
 
     specs = grid(args.algos, args.envs, args.settings, args.seeds, args.timesteps, parse_pairs(args.params), args.name,
                  args.config)

@@ -9,7 +9,7 @@ Standard form: one deterministic tanh actor per agent on its own observation; on
 agent, Q_i(o_robot, o_human, a_robot, a_human), trained on that agent's own reward (robot: the task reward,
 the misaligned setting; person: task + its true preference); target copies with Polyak averaging;
 Gaussian exploration noise; one shared replay buffer. Episodes bootstrap through time-limit truncation.
-The authors' single shared critic on one reward is not this (method.md §4).
+The authors' single shared critic on one reward is not this (docs/humanaware_ppo.md, baselines).
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
 
-from sb3_humanaware.human import HumanPolicy
+from sb3_humanaware.common.humans import HumanPolicy
 
 AGENTS = ("robot", "human")
 
@@ -165,7 +165,7 @@ class MADDPG:
         return self.act("robot", observation, explore=False), None
 
     def human_policy(self) -> HumanPolicy:
-        """The learnt person as a :class:`~sb3_humanaware.human.HumanPolicy` (for ``HumanInTheLoop``)."""
+        """The learnt person as a :class:`~sb3_humanaware.common.humans.HumanPolicy` (for ``HumanInTheLoop``)."""
         return _ActorHuman(self)
 
     # ----------------------------------------------------------------- learning

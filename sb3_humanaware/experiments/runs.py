@@ -8,7 +8,7 @@ Layout (``runs/`` by default)::
         config.yml      the single hyperparameter entry handed to rl_zoo3 (safe YAML)
         human.zip       the co-trained person of PPO/TD3 baselines (HumanAwarePPO keeps it in its zip)
         zoo/<algo>/<env-name>_<i>/   rl_zoo3's own run folder(s) (one per start): its logs, the final
-                        <env-name>.zip and checkpoints/<steps>/ (:mod:`sb3_humanaware.checkpoints`)
+                        <env-name>.zip and checkpoints/<steps>/ (:mod:`sb3_humanaware.experiments.checkpoints`)
         tb/             TensorBoard logs
         eval.json       the run's own evaluation (``run``, ``eval --replace``; ``table`` reads it)
         eval-<tag>.json other evaluations (``eval``), beside it
@@ -44,16 +44,28 @@ from humanaware_envs.registration import task_and_robot
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_humanaware import checkpoints, zoo
-from sb3_humanaware.callbacks import EPISODES_CSV
-from sb3_humanaware.configs import ALGORITHMS, ZOO_KEYS, ConfigError, check_env_id, load_entry, validate_entry
-from sb3_humanaware.evaluation import (
-    evaluate, evaluation_env, evaluation_protocol, model_human, results_record, rows_csv,
+from sb3_humanaware.common.episode_metrics import EPISODES_CSV
+from sb3_humanaware.common.files import save_atomically, write_atomically
+from sb3_humanaware.common.normalization import load_statistics, statistics_beside
+from sb3_humanaware.experiments import checkpoints, zoo
+from sb3_humanaware.experiments.configs import (
+    ALGORITHMS,
+    ZOO_KEYS,
+    ConfigError,
+    check_env_id,
+    load_entry,
+    merge_params,
+    validate_entry,
 )
-from sb3_humanaware.files import save_atomically, write_atomically
+from sb3_humanaware.experiments.evaluation import (
+    evaluate,
+    evaluation_env,
+    evaluation_protocol,
+    model_human,
+    results_record,
+    rows_csv,
+)
 from sb3_humanaware.maddpg import MADDPG
-from sb3_humanaware.normalization import load_statistics, statistics_beside
-
 
 ENVIRONMENT_FILE = "environment.json"
 
@@ -133,7 +145,7 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
 
     Everything is checked before anything is written, so a refused start leaves nothing behind that would
     refuse the corrected one. Interrupted by SIGINT / SIGTERM, it raises
-    :class:`~sb3_humanaware.checkpoints.TrainingInterrupted` after saving a checkpoint."""
+    :class:`~sb3_humanaware.experiments.checkpoints.TrainingInterrupted` after saving a checkpoint."""
     if spec.algo not in ALGORITHMS:
         raise ConfigError(f"unknown algorithm {spec.algo!r}; valid: {sorted(ALGORITHMS)}")
     check_env_id(spec.env)
@@ -143,7 +155,7 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
         raise ConfigError(f"save_freq must be >= 0 (0: checkpoints on interrupts only), got {save_freq}")
     entry = load_entry(spec.algo, spec.env, spec.config)
     entry.update(n_timesteps=spec.timesteps, env_kwargs={**entry.get("env_kwargs", {}), "preference": spec.setting})
-    entry.update(spec.params)
+    entry = merge_params(entry, spec.params)
     validate_entry(spec.algo, entry, where="--params")
     folder = spec.folder(runs)
     if (folder / "run.json").is_file() and read_spec(folder) != spec and _trained_anything(folder):
@@ -281,7 +293,7 @@ def load_run_model(folder: Path):
 
 
 def training_episodes(folder: str | Path) -> list[dict[str, float]]:
-    """Every training episode's metrics (:class:`~sb3_humanaware.callbacks.EpisodeMetrics`' ``episodes.csv``) over
+    """Every training episode's metrics (:class:`~sb3_humanaware.common.episode_metrics.EpisodeMetrics`' ``episodes.csv``) over
     all of the run's starts, in step order. Episodes that a start trained after the checkpoint its successor
     resumed from are dropped: that training was discarded."""
     starts: list[tuple[int, list[dict[str, float]]]] = []

@@ -1,28 +1,28 @@
-"""rl-zoo entry point: ``python -m sb3_humanaware.zoo train|enjoy [rl_zoo3 arguments]``.
+"""rl-zoo entry point: ``python -m sb3_humanaware.experiments.zoo train|enjoy [rl_zoo3 arguments]``.
 
 rl_zoo3's ``--algo`` accepts only keys of ``rl_zoo3.ALGOS``; this module adds ours
-(:data:`~sb3_humanaware.configs.ZOO_ALGORITHMS`: ``humanaware_ppo``, ``ppo_coopt``) and hands over to
+(:data:`~sb3_humanaware.experiments.configs.ZOO_ALGORITHMS`: ``humanaware_ppo``, ``ppo_coopt``) and hands over to
 rl_zoo3's own ``train()`` / ``enjoy()``, so everything else is the zoo's (ExperimentManager, logs,
 evaluation, ``enjoy``). It also
 
 - adds ``--gym-packages humanaware_envs`` (the env ids), ``-f runs/zoo`` (:data:`LOG_FOLDER`, in place of the
   zoo's ``logs``) and, for ``train`` without ``--conf-file``, the
   packaged hyperparameter file of the algorithm; a given or packaged file is checked first with
-  :func:`~sb3_humanaware.configs.load_entry` (safe YAML, unknown keys and bad values named);
+  :func:`~sb3_humanaware.experiments.configs.load_entry` (safe YAML, unknown keys and bad values named);
 - for our algorithms, unless given: ``--num-threads 1`` (small networks train faster on one torch thread) and,
   for an entry with ``n_envs`` > 1, ``--vec-env subproc`` (the envs step in parallel, one worker per core);
 - evaluates nothing: ``-params`` / ``--env-kwargs`` values are read as literals
-  (:func:`~sb3_humanaware.configs.parse_value`, where rl_zoo3 ``eval()``s them), and the expression strings of
-  a file (``policy_kwargs: "dict(...)"``) are built by :func:`~sb3_humanaware.configs.build_entry` before the
+  (:func:`~sb3_humanaware.experiments.configs.parse_value`, where rl_zoo3 ``eval()``s them), and the expression strings of
+  a file (``policy_kwargs: "dict(...)"``) are built by :func:`~sb3_humanaware.experiments.configs.build_entry` before the
   zoo sees them; bad values end in one line naming them (also those the model's constructor refuses);
-- checkpoints with :class:`~sb3_humanaware.checkpoints.RunCheckpoint` instead of the zoo's
+- checkpoints with :class:`~sb3_humanaware.experiments.checkpoints.RunCheckpoint` instead of the zoo's
   ``CheckpointCallback`` (every ``--save-freq`` steps and on SIGINT / SIGTERM: the robot, the person and the
   VecNormalize statistics together, in ``<log folder>/<algo>/<env>_<i>/checkpoints/<steps>/``); an interrupted
   run saves no final model and exits with 128 + the signal number;
 - continues the step counter when resuming with ``-i checkpoint.zip`` (rl_zoo3 would restart it at 0,
   which would also restart HumanAwarePPO's schedule): ``-n`` is then the number of *further* steps;
 - writes the final model and its VecNormalize statistics atomically; ``normalize`` on our envs scales the robot's
-  own observation only (:class:`~sb3_humanaware.normalization.RobotVecNormalize`).
+  own observation only (:class:`~sb3_humanaware.common.normalization.RobotVecNormalize`).
 
 The zoo applies ``env_wrapper`` outside its Monitor, so the Monitor records the task reward; the
 paper's metrics reach TensorBoard through the ``EpisodeMetrics`` callback (``metrics/*``).
@@ -46,8 +46,11 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_humanaware import HumanCoTraining
-from sb3_humanaware.checkpoints import RunCheckpoint, TrainingInterrupted
-from sb3_humanaware.configs import (
+from sb3_humanaware.common.files import save_atomically
+from sb3_humanaware.common.normalization import STATISTICS, RobotVecNormalize
+from sb3_humanaware.experiments.checkpoints import RunCheckpoint, TrainingInterrupted
+from sb3_humanaware.experiments.configs import (
+    GROUPS,
     PRESETS,
     ZOO_ALGORITHMS,
     ConfigError,
@@ -56,16 +59,15 @@ from sb3_humanaware.configs import (
     config_path,
     default_config,
     load_entry,
+    merge_params,
     parse_pairs,
     validate_entry,
 )
-from sb3_humanaware.files import save_atomically
-from sb3_humanaware.normalization import STATISTICS, RobotVecNormalize
 
 COMMANDS = ("train", "enjoy")
 #: Default ``-f`` of both commands (rl_zoo3's is ``logs`` in the working directory): under the CLI's runs root.
 LOG_FOLDER = "runs/zoo"
-USAGE = f"usage: python -m sb3_humanaware.zoo {{{'|'.join(COMMANDS)}}} [rl_zoo3 arguments]"
+USAGE = f"usage: python -m sb3_humanaware.experiments.zoo {{{'|'.join(COMMANDS)}}} [rl_zoo3 arguments]"
 HELP = f"""{USAGE}
 
 rl_zoo3's train and enjoy with this package's algorithms ({', '.join(ZOO_ALGORITHMS)}) and env ids registered.
@@ -75,11 +77,11 @@ rl_zoo3's train and enjoy with this package's algorithms ({', '.join(ZOO_ALGORIT
   enjoy  --algo ALGO --env ID [...]
 -f (the log folder) defaults to {LOG_FOLDER} for both.
 -params and --env-kwargs values are Python literals or bare words; nothing is evaluated.
-All arguments: python -m sb3_humanaware.zoo train --help (rl_zoo3's own list)."""
+All arguments: python -m sb3_humanaware.experiments.zoo train --help (rl_zoo3's own list)."""
 
 
 class LiteralDict(StoreDict):
-    """rl_zoo3's ``key:value`` argparse action with the values read by :func:`~sb3_humanaware.configs.parse_value`
+    """rl_zoo3's ``key:value`` argparse action with the values read by :func:`~sb3_humanaware.experiments.configs.parse_value`
     (literals or bare words) instead of ``eval``."""
 
     def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
@@ -103,6 +105,16 @@ class ResumingExperimentManager(ExperimentManager):
         except (ValueError, AssertionError) as error:  # the constructor refused a combination of values
             raise ConfigError(f"{self.algo} cannot be built with these hyperparameters: {error}") from None
 
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """rl_zoo3's reading, with ``-params group.option:value`` merged into the file's group (rl_zoo3 would replace
+        the whole group)."""
+        custom = self.custom_hyperparams or {}
+        if self.algo in ZOO_ALGORITHMS and any(key in GROUPS and isinstance(value, dict) for key, value in custom.items()):
+            self.custom_hyperparams = merge_params(
+                {key: value for key, value in load_entry(self.algo, self.env_name.gym_id, self.config).items()
+                 if key in GROUPS}, custom)
+        return super().read_hyperparameters()
+
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
         where = f"{self.config} [{self.env_name.gym_id}]"
         if self.algo in ZOO_ALGORITHMS:
@@ -110,7 +122,7 @@ class ResumingExperimentManager(ExperimentManager):
         return super()._preprocess_hyperparams(build_entry(hyperparams, where=where))
 
     def _maybe_normalize(self, env: VecEnv, eval_env: bool) -> VecEnv:
-        """rl_zoo3's normalisation, with :class:`~sb3_humanaware.normalization.RobotVecNormalize` for new
+        """rl_zoo3's normalisation, with :class:`~sb3_humanaware.common.normalization.RobotVecNormalize` for new
         statistics on our envs (a resumed run loads its saved ones, of whichever class, as the zoo does)."""
         saved = os.path.join(os.path.dirname(self.trained_agent), self.env_name, STATISTICS)
         if not self.normalize or os.path.exists(saved) or not env.has_attr("layout"):
@@ -173,7 +185,7 @@ def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
     if command == "train" and not {"-h", "--help"} & set(arguments):
         known, _ = _train_parser().parse_known_args(arguments)
         if known.algo is None or known.env is None:
-            raise SystemExit("train needs --algo and --env (see: python -m sb3_humanaware.zoo train --help)")
+            raise SystemExit("train needs --algo and --env (see: python -m sb3_humanaware.experiments.zoo train --help)")
         if known.algo not in ZOO_ALGORITHMS:
             return arguments  # one of rl_zoo3's own algorithms: its own file and checks
         check_env_id(known.env)
@@ -229,7 +241,7 @@ def run(argv: list[str]) -> None:
     rl_zoo3.train.ExperimentManager = ResumingExperimentManager
     rl_zoo3.train.StoreDict = LiteralDict
     _ignore_in_workers(MONITOR_ORDER_WARNING)  # the zoo's order, see above
-    sys.argv = [f"sb3_humanaware.zoo {command}", *arguments]
+    sys.argv = [f"sb3_humanaware.experiments.zoo {command}", *arguments]
     if command == "train":
         rl_zoo3.train.train()
     else:
@@ -244,12 +256,12 @@ def main(argv: list[str] | None = None) -> None:
     try:
         run(argv)
     except ConfigError as error:
-        raise SystemExit(f"sb3_humanaware.zoo: {error}") from None
+        raise SystemExit(f"sb3_humanaware.experiments.zoo: {error}") from None
     except TrainingInterrupted as interrupted:
-        print(f"sb3_humanaware.zoo: {interrupted}", file=sys.stderr)
+        print(f"sb3_humanaware.experiments.zoo: {interrupted}", file=sys.stderr)
         raise SystemExit(128 + interrupted.signum) from None
     except KeyboardInterrupt:
-        print("sb3_humanaware.zoo: stopped at once by a second Ctrl-C; the last complete checkpoint stays", file=sys.stderr)
+        print("sb3_humanaware.experiments.zoo: stopped at once by a second Ctrl-C; the last complete checkpoint stays", file=sys.stderr)
         raise SystemExit(130) from None
 
 

@@ -19,11 +19,11 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_humanaware.human import HumanPolicy, PolicyHuman
+from sb3_humanaware.common.human_in_the_loop import HISTORY_LENGTH, HumanInTheLoop
+from sb3_humanaware.common.humans import HumanPolicy, PolicyHuman
+from sb3_humanaware.common.normalization import normalized
+from sb3_humanaware.humanaware_ppo.humanaware_ppo import HumanAwarePPO
 from sb3_humanaware.maddpg import MADDPG
-from sb3_humanaware.normalization import normalized
-from sb3_humanaware.ppo import HumanAwarePPO
-from sb3_humanaware.wrappers import HISTORY_LENGTH, HumanInTheLoop
 
 #: (metric key, column title), the paper's columns first.
 COLUMNS: tuple[tuple[str, str], ...] = (

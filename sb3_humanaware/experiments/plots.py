@@ -13,8 +13,9 @@ import yaml  # noqa: E402
 from humanaware_envs.preferences import PREFERENCE_FEATURES, resolve_preference_weights  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
-from sb3_humanaware.files import atomic_path  # noqa: E402
-from sb3_humanaware.runs import read_spec, trained_steps, training_episodes  # noqa: E402
+from sb3_humanaware.common.files import atomic_path  # noqa: E402
+from sb3_humanaware.experiments.runs import read_spec, trained_steps, training_episodes  # noqa: E402
+from sb3_humanaware.humanaware_ppo.settings import UtilitySettings  # noqa: E402
 
 CURVES = (("human_reward", "human reward", None), ("success", "success rate", (-0.03, 1.03)))  # tag, title, y range
 #: Learning curves average the training episodes that ended in this trailing window (the issue tracker's and
@@ -142,11 +143,12 @@ def missing_estimate(folder: Path) -> str:
     entry = yaml.safe_load((folder / "config.yml").read_text())[spec.env]
     if not entry.get("utility", True):
         return f"{folder} was trained with utility=False: it has no preference estimate"
-    interval, rollout = entry.get("utility_interval", 5), entry.get("n_steps", 4000) * entry.get("n_envs", 1)
+    interval = entry.get("utility_kwargs", {}).get("interval", UtilitySettings.interval)
+    rollout = entry.get("n_steps", 4000) * entry.get("n_envs", 1)
     steps = trained_steps(folder)
-    return (f"{folder} has no preference estimate yet: the posterior is first updated after utility_interval={interval} "
-            f"rollouts of {rollout} steps ({interval * rollout} steps), and this run has {steps}; "
-            "train longer, or set --params utility_interval:1")
+    return (f"{folder} has no preference estimate yet: the posterior is first updated after utility_kwargs.interval="
+            f"{interval} rollouts of {rollout} steps ({interval * rollout} steps), and this run has {steps}; "
+            "train longer, or set --params utility_kwargs.interval:1")
 
 
 def _save(figure: plt.Figure, out: str | Path) -> Path:

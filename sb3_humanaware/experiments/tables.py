@@ -1,10 +1,10 @@
-"""The paper's tables from evaluated runs (``eval.json`` in each run folder, see :mod:`sb3_humanaware.runs`).
+"""The paper's tables from evaluated runs (``eval.json`` in each run folder, see :mod:`sb3_humanaware.experiments.runs`).
 
 - Table 1: preference settings averaged, one block per env.
 - Table 2: tasks (Feeding, Drinking, Bed Bathing; Sawyer), settings averaged.
 - Table 3: robots (Feeding), settings averaged.
 - Table 4: the ablation without the utility module (HumanAwarePPO runs by ``utility``).
-- Table 5: merge ratios (HumanAwarePPO runs by ``merge_ratio``).
+- Table 5: merge ratios (HumanAwarePPO runs by ``utility_kwargs.merge_ratio``).
 
 How a cell is made, so that a table compares like with like:
 
@@ -36,12 +36,18 @@ from typing import Any, Callable
 import numpy as np
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
-from sb3_humanaware.evaluation import COLUMNS, describe_protocol, legacy_protocol, markdown_table, t_quantile_95
+from sb3_humanaware.experiments.evaluation import (
+    COLUMNS,
+    describe_protocol,
+    legacy_protocol,
+    markdown_table,
+    t_quantile_95,
+)
 
 TABLE_COLUMNS = COLUMNS[:5]
 TABLES = {1: "preference settings averaged", 2: "tasks", 3: "robots", 4: "ablation: without the utility module",
           5: "merge ratio"}
-_ABLATION_KEYS = {4: "utility", 5: "merge_ratio"}
+_ABLATION_KEYS = {4: "utility", 5: "utility_kwargs.merge_ratio"}
 _INCOMPLETE = "!"
 
 Record = dict[str, Any]
@@ -63,25 +69,43 @@ def _label(run: dict[str, Any]) -> str:
 
 @lru_cache(maxsize=None)
 def _config_value(algo: str, env: str, config: str | None, key: str) -> Any:
-    """The value a run of ``algo`` gets for ``key`` without overrides: its config's, else the constructor's default."""
-    from sb3_humanaware.configs import ALGORITHMS, load_entry
+    """The value a run of ``algo`` gets for ``key`` (``group.option`` for a grouped option) without overrides: its
+    config's, else the default."""
+    from sb3_humanaware.experiments.configs import ALGORITHMS, GROUPS, load_entry
 
-    entry = load_entry(algo, env, config)
-    if key in entry:
-        return entry[key]
+    flat = _flat(load_entry(algo, env, config))
+    if key in flat:
+        return flat[key]
+    group, dot, option = key.partition(".")
+    if dot:
+        return getattr(GROUPS[group](), option) if group in GROUPS else None
     parameter = inspect.signature(ALGORITHMS[algo].__init__).parameters.get(key)
     return None if parameter is None or parameter.default is inspect.Parameter.empty else parameter.default
 
 
+def _flat(params: dict[str, Any]) -> dict[str, Any]:
+    """Overrides with each grouped option as its own ``group.option`` key."""
+    from sb3_humanaware.experiments.configs import GROUPS
+
+    flat: dict[str, Any] = {}
+    for key, value in params.items():
+        if key in GROUPS and isinstance(value, dict):
+            flat.update({f"{key}.{option}": inner for option, inner in value.items()})
+        else:
+            flat[key] = value
+    return flat
+
+
 def _value(run: dict[str, Any], key: str) -> Any:
-    if key in run["params"]:
-        return run["params"][key]
+    params = _flat(run["params"])
+    if key in params:
+        return params[key]
     return _config_value(run["algo"], run["env"], run.get("config"), key)
 
 
 def _other_changes(run: dict[str, Any], key: str) -> str:
     """The run's overrides, other than ``key``, that differ from its config ("" for none)."""
-    changed = {k: v for k, v in sorted(run["params"].items())
+    changed = {k: v for k, v in sorted(_flat(run["params"]).items())
                if k != key and v != _config_value(run["algo"], run["env"], run.get("config"), k)}
     return ", ".join(f"{k}={v}" for k, v in changed.items())
 

@@ -8,7 +8,7 @@ Values are checked against the constructor's type hints and ranges.
 Nothing in a file or on the command line is ``eval``'d. rl_zoo3 ``eval()``s the strings of
 :data:`EXPRESSION_KEYS` (e.g. ``policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``);
 :func:`parse_expression` reads them instead, allowing only literals, ``dict(...)`` and torch classes
-(``nn.Tanh``, ``th.optim.Adam``), and :mod:`sb3_humanaware.zoo` hands rl_zoo3 the built objects. Dotted paths
+(``nn.Tanh``, ``th.optim.Adam``), and :mod:`sb3_humanaware.experiments.zoo` hands rl_zoo3 the built objects. Dotted paths
 (``policy``, ``env_wrapper``, ``vec_env_wrapper``, ``callback``) must name classes of :data:`TRUSTED_PACKAGES`.
 The packaged files (``sb3_humanaware/zoo_configs/<algo>.yml``, also ``zoo_configs/`` in the repository)
 are used when no file is given, so the CLI works without a checkout.
@@ -36,11 +36,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from sb3_humanaware.callbacks import learning_rate_schedule
+from sb3_humanaware.common.co_training import learning_rate_schedule
+from sb3_humanaware.humanaware_ppo import AnticipationSettings, HumanAwarePPO, UtilitySettings
 from sb3_humanaware.maddpg import MADDPG
-from sb3_humanaware.ppo import HumanAwarePPO
 
-CONFIG_DIR = Path(__file__).with_name("zoo_configs")
+CONFIG_DIR = Path(__file__).parent.parent / "zoo_configs"
 #: Packaged presets besides each algorithm's default file, by name (``--config paper``).
 PRESETS = ("paper",)
 #: Algorithm keys trained through rl_zoo3 (its ``--algo`` names) and their classes; ``ppo_coopt`` is PPO on the
@@ -63,11 +63,12 @@ EXPRESSION_KEYS = frozenset({"policy_kwargs", "normalize", "monitor_kwargs", "re
 #: Top-level packages whose classes a dotted path may name (importing them runs no user code).
 TRUSTED_PACKAGES = ("sb3_humanaware", "humanaware_envs", "stable_baselines3", "sb3_contrib", "rl_zoo3", "gymnasium")
 #: Integer arguments that must be >= 1 (counts and sizes).
-_POSITIVE = frozenset({
-    "n_steps", "batch_size", "n_epochs", "n_envs", "anticipation_interval", "anticipation_epochs",
-    "anticipation_batch_size", "anticipation_windows", "utility_interval", "counterfactual_episodes",
-    "success_gate_episodes", "archive_size", "buffer_size", "policy_delay", "stats_window_size", "train_freq",
-})
+_POSITIVE = frozenset({"n_steps", "batch_size", "n_epochs", "n_envs", "buffer_size", "policy_delay", "stats_window_size",
+                       "train_freq"})
+#: HumanAwarePPO's grouped options: each is a mapping, validated by its settings class.
+GROUPS: dict[str, type[AnticipationSettings] | type[UtilitySettings]] = {
+    "anticipation_kwargs": AnticipationSettings, "utility_kwargs": UtilitySettings,
+}
 #: Keys that may be ``lin_<number>`` (a linear schedule): rl_zoo3 turns the robot's into schedules, HumanAwarePPO
 #: the person's ``human_learning_rate``.
 _SCHEDULES = frozenset({"learning_rate", "clip_range", "clip_range_vf", "human_learning_rate"})
@@ -156,10 +157,15 @@ def validate_entry(algo: str, entry: dict[str, Any], where: str = "entry") -> No
     preference = env_kwargs.get("preference", "setting0")
     _check(where, "env_kwargs.preference", preference, lambda v: v in PREFERENCE_SETTINGS, f"one of {sorted(PREFERENCE_SETTINGS)}")
     _check_types(algo, entry, where)
-    for key in ("learning_rate", "gamma", "gae_lambda", "clip_range", "merge_ratio", "ent_coef", "tau"):
+    for key in ("learning_rate", "gamma", "gae_lambda", "clip_range", "ent_coef", "tau"):
         if key in entry and not isinstance(entry[key], str):
             _check(where, key, entry[key], _is_number(lambda v: v >= 0), "a number >= 0")
-    for key in ("gamma", "gae_lambda", "merge_ratio"):
+    for key in GROUPS.keys() & entry.keys():
+        try:
+            GROUPS[key].from_kwargs(entry[key])
+        except (TypeError, ValueError) as error:
+            raise ConfigError(f"{where}: {error}") from None
+    for key in ("gamma", "gae_lambda"):
         if key in entry:
             _check(where, key, entry[key], lambda v: v <= 1, "a number in [0, 1]")
     for key in EXPRESSION_KEYS & set(entry):
@@ -274,14 +280,35 @@ def parse_value(key: str, text: str, option: str = "--params") -> Any:
 
 
 def parse_pairs(pairs: Iterable[str], option: str = "--params") -> dict[str, Any]:
-    """``key:value`` pairs of the command line (``merge_ratio:0.1 utility:False``), values by :func:`parse_value`."""
-    parsed = {}
+    """``key:value`` pairs of the command line (``utility:False n_epochs:5``), values by :func:`parse_value`; a key
+    of :data:`GROUPS` may name one of its options, ``utility_kwargs.merge_ratio:0.1`` (merged with the file's group by
+    :func:`merge_params`)."""
+    parsed: dict[str, Any] = {}
     for pair in pairs:
         key, sep, value = pair.partition(":")
-        if not sep or not key.isidentifier():
-            raise ConfigError(f"{option}: bad pair {pair!r}; write key:value, e.g. merge_ratio:0.1")
-        parsed[key] = parse_value(key, value, option)
+        group, dot, option_key = key.partition(".")
+        if not sep or not group.isidentifier() or (dot and (group not in GROUPS or not option_key.isidentifier())):
+            raise ConfigError(f"{option}: bad pair {pair!r}; write key:value (e.g. n_epochs:5), or "
+                              f"group.key:value for one of {sorted(GROUPS)} (e.g. utility_kwargs.merge_ratio:0.1)")
+        if dot:
+            if not isinstance(parsed.setdefault(group, {}), dict):
+                raise ConfigError(f"{option}: {pair!r} sets an option of {group}, which is already given whole")
+            parsed[group][option_key] = parse_value(option_key, value, option)
+        else:
+            parsed[key] = parse_value(key, value, option)
     return parsed
+
+
+def merge_params(entry: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
+    """The entry with the command line's overrides: a group of :data:`GROUPS` is merged option by option, any other
+    key replaced."""
+    merged = dict(entry)
+    for key, value in params.items():
+        if key in GROUPS and isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    return merged
 
 
 _WORD = re.compile(r"[^\s()\[\]{}'\"`;=,]+")

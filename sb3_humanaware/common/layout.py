@@ -12,7 +12,7 @@ bed_bathing    joints at 7:14 (7)     joints at 7:17 (10)
 
 The robot's joints are wrapped to [-π, π) there (the env's observation convention); the human's are raw.
 
-Robot observation of :class:`~sb3_humanaware.wrappers.HumanInTheLoop`, a flat ``float32`` vector::
+Robot observation of :class:`~sb3_humanaware.common.human_in_the_loop.HumanInTheLoop`, a flat ``float32`` vector::
 
     [ robot obs (R) | history: k frames × (n_robot_joints + n_human_joints), oldest first | episode step / T ]
 

@@ -1,7 +1,4 @@
-"""Callbacks shared by the method's parts: the person's co-training and the episode metrics.
-
-The anticipation module's callback lives in :mod:`sb3_humanaware.anticipation`, the utility module's in
-:mod:`sb3_humanaware.utility` (their old import paths here keep working).
+"""The person's co-training: an SB3 PPO learner for a ``human="co-trained"`` person, fed from the robot's rollouts.
 
 :class:`HumanCoTraining` co-trains a ``human="co-trained"`` person with SB3's PPO while any robot
 algorithm (PPO, TD3, ...) collects its own rollouts. Who calls what, per vector step::
@@ -20,9 +17,6 @@ algorithm (PPO, TD3, ...) collects its own rollouts. Who calls what, per vector 
 """
 from __future__ import annotations
 
-import csv
-import importlib
-import json
 from collections import deque
 from pathlib import Path
 from typing import Any, Sequence
@@ -32,22 +26,18 @@ import numpy as np
 import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_humanaware.files import save_atomically
-from sb3_humanaware.human import HumanTransition
-from sb3_humanaware.vec_env import human_learner_spec, push_human_parameters
-from sb3_humanaware.wrappers import EPISODE_METRIC_KEYS
-
-#: Every training episode's metrics, one row each, beside the TensorBoard events (:class:`EpisodeMetrics`).
-EPISODES_CSV = "episodes.csv"
+from sb3_humanaware.common.files import save_atomically
+from sb3_humanaware.common.humans import HumanTransition
+from sb3_humanaware.common.vec_env import human_learner_spec, push_human_parameters
 
 #: Transitions per human update, over all envs (the method's 4000-step epochs).
 HUMAN_ROLLOUT_STEPS = 4000
-#: The human learner's PPO settings (method.md §3) in SB3 terms: 80 full-batch epochs, KL early stop at
+#: The human learner's PPO settings (the authors' code) in SB3 terms: 80 full-batch epochs, KL early stop at
 #: 1.5·target_kl (as Spinning Up), actor lr 3e-4 (the critic's 1e-3 comes from the policy's
 #: ``critic_lr_scale``). Deviation from the method: the KL early stop ends the critic's epochs too
 #: (SB3 has one loss); SB3's orthogonal initialisation instead of PyTorch's default.
@@ -272,64 +262,3 @@ class HumanCoTraining(BaseCallback):
         parameters = {name: tensor.detach().cpu().numpy() for name, tensor in self.human_model.policy.state_dict().items()}
         for env in (self.training_env, *self.sync_envs):
             push_human_parameters(env, parameters)
-
-
-def rollout_index(model: Any) -> int:
-    """How many rollouts the model has collected (1 after the first), from its saved step counter."""
-    return model.num_timesteps // (model.n_steps * model.n_envs)
-
-
-class EpisodeMetrics(BaseCallback):
-    """Log the paper's per-episode metrics of the training episodes (means per log interval), and keep every
-    episode's row in ``episodes.csv`` beside the TensorBoard events (when the model logs to TensorBoard).
-
-    Reads the ``episode_*`` keys that :class:`~sb3_humanaware.wrappers.HumanInTheLoop` puts into the
-    last step's ``info`` and records ``metrics/human_reward``, ``metrics/task_reward``,
-    ``metrics/penalty_<feature>`` (weighted with the person's true weights) and ``metrics/success``.
-    The CSV, as SB3's Monitor files: a ``#{"start_timesteps": N}`` line per training start, a header, then
-    ``timesteps`` (the model's step counter at the episode's end) and those metrics per episode;
-    :func:`~sb3_humanaware.runs.training_episodes` reads a run's rows over all its (resumed) starts.
-    """
-
-    def __init__(self, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        self._rows: Any = None
-
-    def _on_training_start(self) -> None:
-        if any(isinstance(output, TensorBoardOutputFormat) for output in self.logger.output_formats):
-            path = Path(self.logger.get_dir()) / EPISODES_CSV
-            self._rows = path.open("a", newline="", buffering=1)  # a line per episode, flushed as it ends
-            self._rows.write("#" + json.dumps({"start_timesteps": self.num_timesteps}) + "\n")  # as SB3's Monitor
-            self._writer = csv.writer(self._rows)
-            self._writer.writerow(("timesteps", *(key.removeprefix("episode_") for key in EPISODE_METRIC_KEYS)))
-
-    def _on_step(self) -> bool:
-        for info in self.locals["infos"]:
-            metrics = {key: value for key, value in info.items() if key.startswith("episode_") and isinstance(value, float)}
-            for key, value in metrics.items():
-                self.logger.record_mean("metrics/" + key.removeprefix("episode_"), value)
-            if metrics and self._rows is not None:
-                self._writer.writerow((self.num_timesteps, *(repr(metrics.get(key, float("nan"))) for key in EPISODE_METRIC_KEYS)))
-        return True
-
-    def _on_training_end(self) -> None:
-        if self._rows is not None:
-            self._rows.close()
-            self._rows = None
-
-
-#: Names that moved to their concept's module; ``from sb3_humanaware.callbacks import ...`` keeps working.
-_MOVED = {
-    "AnticipationTraining": "sb3_humanaware.anticipation",
-    "UtilityInference": "sb3_humanaware.utility",
-    "ALTERNATIVES": "sb3_humanaware.utility",
-    "ReplayableEpisode": "sb3_humanaware.utility",
-    "episode_record": "sb3_humanaware.utility",
-    "replay_record": "sb3_humanaware.utility",
-}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        return getattr(importlib.import_module(_MOVED[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

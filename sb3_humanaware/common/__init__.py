@@ -1,0 +1,1 @@
+"""What every algorithm shares: the person, the robot's view of the env, the vec-env stack, files."""

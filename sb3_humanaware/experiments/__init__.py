@@ -1,0 +1,1 @@
+"""Experiments: runs on disk, rl-zoo configs and entry point, checkpoints, evaluation, tables, plots, the CLI."""

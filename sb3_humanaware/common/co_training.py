@@ -31,7 +31,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import FloatSchedule, LinearSchedule
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_humanaware.common.files import save_atomically
+from sb3_humanaware.common.files import save_atomically, saved_by_this_version
 from sb3_humanaware.common.humans import HumanTransition
 from sb3_humanaware.common.vec_env import human_learner_spec, push_human_parameters
 
@@ -162,7 +162,8 @@ class HumanCoTraining(BaseCallback):
         if self.load_path is not None:
             if not self.load_path.is_file():
                 raise FileNotFoundError(f"human learner file not found: {self.load_path}")
-            self.human_model = PPO.load(self.load_path, env=placeholder, device="cpu")
+            with saved_by_this_version(self.load_path):
+                self.human_model = PPO.load(self.load_path, env=placeholder, device="cpu")
             if self.learning_rate is not None:
                 self.human_model.learning_rate = self.learning_rate
                 self.human_model._setup_lr_schedule()

@@ -52,3 +52,16 @@ def save_atomically(save: Callable[[Path], object], path: str | Path, suffix: st
     with atomic_path(path) as temporary:
         save(temporary)
     return path
+
+
+@contextmanager
+def saved_by_this_version(path: str | Path) -> Iterator[None]:
+    """Turn the import error of a file that pickled a class of sb3-humanaware 0.8.0 or earlier (whose modules moved in
+    0.9.0) into one line that says so and what to do."""
+    try:
+        yield
+    except ModuleNotFoundError as error:
+        if not (error.name or "").startswith("sb3_humanaware."):
+            raise
+        raise ValueError(f"{path} was saved by sb3-humanaware 0.8.0 or earlier ({error.name} moved in 0.9.0): use it "
+                         "with `pip install sb3-humanaware==0.8.0`, or train it again") from None

@@ -35,6 +35,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import ConstantSchedule
 
+from sb3_humanaware.common.files import saved_by_this_version
 from sb3_humanaware.common.layout import task_joints
 
 #: The human learner's network (the authors' code): separate 64-64 tanh actor and critic, log-std starting at
@@ -270,7 +271,10 @@ class FrozenHuman(PolicyHuman):
         if not path.is_file() and not path.with_name(path.name + ".zip").is_file():
             raise FileNotFoundError(f"frozen human policy file not found: {path}")
         try:
-            model = PPO.load(path, device="cpu")
+            with saved_by_this_version(path):
+                model = PPO.load(path, device="cpu")
+        except ValueError:
+            raise
         except Exception as error:  # SB3 raises many types for a bad zip
             raise ValueError(f"could not load a PPO human policy from {path}: {error}") from error
         super().__init__(model.policy, deterministic)

@@ -23,6 +23,8 @@ import numpy as np
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from sb3_humanaware.common.files import saved_by_this_version
+
 #: The statistics' file name in rl_zoo3's layout.
 STATISTICS = "vecnormalize.pkl"
 
@@ -50,7 +52,7 @@ def load_statistics(path: str | Path) -> VecNormalize:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no VecNormalize statistics at {path}")
-    with path.open("rb") as handle:
+    with path.open("rb") as handle, saved_by_this_version(path):
         statistics = pickle.load(handle)  # SB3's own format (VecNormalize.load does the same)
     if not isinstance(statistics, VecNormalize):
         raise ValueError(f"{path} holds a {type(statistics).__name__}, not SB3 VecNormalize statistics")

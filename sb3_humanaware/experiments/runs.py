@@ -45,7 +45,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_humanaware.common.episode_metrics import EPISODES_CSV
-from sb3_humanaware.common.files import save_atomically, write_atomically
+from sb3_humanaware.common.files import save_atomically, saved_by_this_version, write_atomically
 from sb3_humanaware.common.normalization import load_statistics, statistics_beside
 from sb3_humanaware.experiments import checkpoints, zoo
 from sb3_humanaware.experiments.configs import (
@@ -289,7 +289,8 @@ def load_run_model(folder: Path):
     path = final_model(folder)
     if path is None:
         raise FileNotFoundError(f"{folder} has no final model yet: train it first")
-    return ALGORITHMS[spec.algo].load(path, device="cpu")
+    with saved_by_this_version(path):
+        return ALGORITHMS[spec.algo].load(path, device="cpu")
 
 
 def training_episodes(folder: str | Path) -> list[dict[str, float]]:

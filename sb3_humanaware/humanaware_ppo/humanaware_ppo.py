@@ -37,7 +37,7 @@ from sb3_humanaware.common.co_training import (
     placeholder_env,
 )
 from sb3_humanaware.common.episode_metrics import EpisodeMetrics
-from sb3_humanaware.common.files import save_atomically
+from sb3_humanaware.common.files import save_atomically, saved_by_this_version
 from sb3_humanaware.common.normalization import RobotVecNormalize
 from sb3_humanaware.common.vec_env import human_in_the_loop_venv, human_learner_spec
 from sb3_humanaware.humanaware_ppo.anticipation import FitReport, PredictorTraining, make_predictor
@@ -309,6 +309,14 @@ class HumanAwarePPO(PPO):
             save_atomically(lambda temporary: super(HumanAwarePPO, self).save(temporary, exclude, include), path)
         else:
             super().save(path, exclude, include)
+
+    @classmethod
+    def load(cls: type[SelfHumanAwarePPO], path: Any, env: GymEnv | None = None, device: th.device | str = "auto",
+             custom_objects: dict[str, Any] | None = None, print_system_info: bool = False, force_reset: bool = True,
+             **kwargs: Any) -> SelfHumanAwarePPO:
+        """SB3's load; a model saved by sb3-humanaware 0.8.0 or earlier is refused with one line that says so."""
+        with saved_by_this_version(path):
+            return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "anticipation_settings", "utility_settings", "predictor",

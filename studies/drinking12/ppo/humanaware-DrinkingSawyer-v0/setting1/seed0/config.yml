@@ -16,15 +16,15 @@ humanaware/DrinkingSawyer-v0:
   env_kwargs:
     preference: setting1
   env_wrapper:
-  - sb3_humanaware.wrappers.HumanInTheLoop:
+  - sb3_humanaware.HumanInTheLoop:
       human: batched
       reward_mode: misaligned
       history_length: 0
   vec_env_wrapper:
-  - sb3_humanaware.vec_env.BatchedHuman:
+  - sb3_humanaware.BatchedHuman:
       human: co-trained
   callback:
-  - sb3_humanaware.callbacks.HumanCoTraining:
+  - sb3_humanaware.HumanCoTraining:
       save_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/human.zip
       load_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/zoo/ppo/humanaware-DrinkingSawyer-v0_3/checkpoints/913792/human.zip
-  - sb3_humanaware.callbacks.EpisodeMetrics
+  - sb3_humanaware.common.episode_metrics.EpisodeMetrics

@@ -2,10 +2,10 @@
 - - - batch_size
     - 250
   - - callback
-    - - sb3_humanaware.callbacks.HumanCoTraining:
+    - - sb3_humanaware.HumanCoTraining:
           load_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/zoo/ppo/humanaware-DrinkingSawyer-v0_1/checkpoints/280072/human.zip
           save_path: studies/drinking12/ppo/humanaware-DrinkingSawyer-v0/setting1/seed0/human.zip
-      - sb3_humanaware.callbacks.EpisodeMetrics
+      - sb3_humanaware.common.episode_metrics.EpisodeMetrics
   - - clip_range
     - 0.2
   - - ent_coef
@@ -13,7 +13,7 @@
   - - env_kwargs
     - preference: setting1
   - - env_wrapper
-    - - sb3_humanaware.wrappers.HumanInTheLoop:
+    - - sb3_humanaware.HumanInTheLoop:
           history_length: 0
           human: batched
           reward_mode: misaligned
@@ -38,5 +38,5 @@
   - - policy_kwargs
     - dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, log_std_init=-0.5)
   - - vec_env_wrapper
-    - - sb3_humanaware.vec_env.BatchedHuman:
+    - - sb3_humanaware.BatchedHuman:
           human: co-trained

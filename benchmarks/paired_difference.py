@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from sb3_humanaware.experiments.evaluation import COLUMNS, RATES, legacy_protocol, markdown_table, mean_ci
+from sb3_humanaware.experiments.evaluation import COLUMNS, RATES, markdown_table, mean_ci
 
 
 def pairing_key(record: dict[str, Any]) -> dict[str, Any]:
     """The fields of an evaluation record that must agree for episode i of two records to share its start."""
     return {"env": record["run"]["env"], "setting": record["run"]["setting"], "seed": record["seed"],
-            "protocol": record.get("protocol") or legacy_protocol(record)}
+            "protocol": record["protocol"]}
 
 
 def paired_rows(first: dict[str, Any], second: dict[str, Any]) -> list[list[str]]:

@@ -2,7 +2,7 @@
 
 ``python benchmarks/preset_study.py --algo ppo --timesteps 200000 --runs runs/presets --candidates paper normalize``
 trains every candidate (and seed) with ``sb3-humanaware run --algo ALGO --name ALGO-<candidate>`` from the
-``paper`` preset (``--config paper``: the method's settings, 0.4.0's defaults) plus the candidate's overrides
+``paper`` preset (``--config paper``: the method's settings) plus the candidate's overrides
 (:data:`CANDIDATES`), on one env with the configs' 4000-step
 rollout (``n_envs:1 n_steps:4000``; a candidate may set its own), ``--jobs`` runs at a time. A run that was
 interrupted resumes from its checkpoint when the study is started again; a finished one is only read.
@@ -26,7 +26,7 @@ from sb3_humanaware.experiments.runs import RunSpec, recent_training
 WIDE = "policy_kwargs:dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.Tanh, log_std_init=-0.5)"
 #: Each candidate's overrides of the packaged config (``--params`` words), by name.
 CANDIDATES: dict[str, list[str]] = {
-    "paper": [],  # the method's preset as shipped in 0.4.0 (--config paper)
+    "paper": [],  # the method's preset (--config paper)
     "normalize": ["normalize:True"],  # VecNormalize: observations and rewards (rl-zoo's PyBullet presets)
     "normalize_reward": ["normalize:dict(norm_obs=False, norm_reward=True)"],
     "normalize_epochs20": ["normalize:True", "n_epochs:20"],

@@ -2,7 +2,7 @@
 
 ``python benchmarks/protocol.py --seeds 20`` runs each task's scripted robot
 (``humanaware_envs.scripted``) on the same seeds twice, with ``terminate_on_success=True`` (the default
-since 0.4.0, as the paper trains and evaluates) and ``False`` (every episode 200 steps, as 0.3.0), and
+as the paper trains and evaluates) and ``False`` (every episode 200 steps), and
 prints per task: the success rate with its Wilson 95 % interval, the episode length, the task and human
 returns, and each preference penalty Σ_t w_i φ_i with the setting's true weights (what the paper's tables
 report), as mean ± s.e.m. over the seeds. Success is the same under both (it is never lost once reached);
@@ -59,7 +59,7 @@ def main() -> None:
         runs = {terminate: _episodes(env_id, range(args.seeds), args.setting, terminate) for terminate in (True, False)}
         print(f"\n{env_id}, {args.setting}, scripted robot, seeds 0-{args.seeds - 1}, no impairment "
               f"({time.process_time() - cpu:.0f} s CPU, {time.perf_counter() - wall:.0f} s wall)\n")
-        print("| | ends at success (paper, default) | 200 steps (0.3.0) |\n|---|---|---|")
+        print("| | ends at success (paper, default) | 200 steps |\n|---|---|---|")
         print(f"| success rate [Wilson 95 %] | {_rate(runs[True])} | {_rate(runs[False])} |")
         keys = ["steps", "task_reward", "human_reward", *(k for k in runs[True][0] if k.startswith("penalty/"))]
         for key in keys:

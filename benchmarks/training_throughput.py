@@ -4,7 +4,7 @@
 PPO settings: 4000 rollout steps in all, minibatches of 250, 10 epochs; anticipation and utility on) for
 ``--steps`` steps in each configuration, one after the other:
 
-- ``1-dummy-per-env``: one env, the person inside it (version 0.3.0's layout);
+- ``1-dummy-per-env``: one env, the person inside it;
 - ``2-subproc-per-env``: 2 SubprocVecEnv workers, the person inside each (its forward in every worker);
 - ``2-subproc-batched``: 2 SubprocVecEnv workers, the person batched above them (the default now).
 

@@ -159,7 +159,7 @@ def main() -> None:
     informed = runs["information"][0][1]
     shaped = informed.shaping(1.0)
     print("the robot's preference term, per-episode std over the candidates / the task return's std:")
-    print(f"  true term w_true·Φ: {term_spread(records, true_weights):.2f}; uninformed 0.3.0-style (ŵ, no confidence, "
+    print(f"  true term w_true·Φ: {term_spread(records, true_weights):.2f}; uninformed (ŵ, no confidence, "
           f"no bound): {term_spread(records, prior.reward_weights(1.0)):.2f}; uninformed now: confidence "
           f"{prior.confidence():.2f}, term {term_spread(records, prior.shaping(1.0).weights):.2f}")
     print(f"  after {args.queries} active queries: confidence {shaped.confidence:.2f}, term {shaped.raw_spread_ratio:.2f} "

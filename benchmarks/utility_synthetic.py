@@ -32,10 +32,10 @@ from sb3_humanaware.humanaware_ppo.utility.posterior import PreferencePosterior
 RAW_SPREADS = np.array([50.0, 20.0, 95.0, 30.0, 3.0, 1.0])
 CANDIDATES = 8
 CHOOSERS = {"near-argmax": 0.05, "noisy": 1.0}
-#: Posterior configurations: the defaults, and 0.3.0's (per-round posteriors mixed with γ = 0.3, β fixed at 1).
+#: Posterior configurations: the defaults, and per-round posteriors mixed with γ = 0.3, β fixed at 1.
 CONFIGURATIONS = {
     "defaults (power, γ=1, β inferred)": {},
-    "0.3.0 (mixture, γ=0.3, β=1)": {"merge": "mixture", "merge_ratio": 0.3, "rationality": 1.0},
+    "mixture, γ=0.3, β=1": {"merge": "mixture", "merge_ratio": 0.3, "rationality": 1.0},
 }
 
 

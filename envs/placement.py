@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import functools
 import hashlib
-import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +28,6 @@ if TYPE_CHECKING:
     from humanaware_envs.tasks.base import AssistiveEnv
 
 POOL_FILE = Path(__file__).with_name("data") / "placements.npz"
-HISTORY_FILE = POOL_FILE.with_name("placements_history.json")  # earlier pools' starts fingerprints, per env
 SEARCH_ORIGIN = np.array([-0.85, -0.4, 0.0])
 CANDIDATES = 50
 WHEELCHAIR_RESTARTS = 100
@@ -85,23 +83,6 @@ def starts_digest(task: str, robot: str, pool: dict[str, np.ndarray] | None = No
         digest.update(key.encode())
         digest.update(b"none" if rows is None or len(rows) == 0 else np.ascontiguousarray(rows, np.float64).tobytes())
     return digest.hexdigest()[:16]
-
-
-def starts_digests(pool: dict[str, np.ndarray]) -> dict[str, str]:
-    """Every task × robot's :func:`starts_digest` in ``pool``, keyed ``<task>-<robot>``."""
-    from humanaware_envs.registration import ROBOTS, TASK_ENTRY_POINTS
-
-    return {f"{task}-{robot}": starts_digest(task, robot, pool) for task in TASK_ENTRY_POINTS for robot in ROBOTS}
-
-
-def starts_in_pool(pool_fingerprint: str | None, task: str, robot: str) -> str | None:
-    """The :func:`starts_digest` that ``task`` and ``robot`` had in the pool of this whole-file fingerprint: the
-    shipped pool's, or an earlier one's from ``HISTORY_FILE`` (None for a pool not known here). 0.7.0's runs
-    recorded only the whole pool's fingerprint; this tells which of them may resume on a rebuilt pool."""
-    if pool_fingerprint == pool_digest():
-        return starts_digest(task, robot)
-    history = json.loads(HISTORY_FILE.read_text()) if HISTORY_FILE.exists() else {}
-    return history.get(pool_fingerprint, {}).get(f"{task}-{robot}")
 
 
 def placement_for(env: "AssistiveEnv", rng: np.random.Generator, search: bool = False) -> Placement:
@@ -283,21 +264,14 @@ def main() -> None:
                         help="npz file; entries of other tasks/robots already in it are kept")
     args = parser.parse_args()
     pool = build_pool(args.per_gender, args.seed, args.tasks, args.robots)
-    history_file = args.out.with_name(HISTORY_FILE.name)
-    history = json.loads(history_file.read_text()) if history_file.exists() else {}
     if args.out.exists():
         previous = load_pool(args.out)
         for key, changed in changed_rows(previous, pool).items():
             print(f"{key}: {len(changed)} of {len(pool[key])} rows differ from {args.out}")
-        history[pool_digest(args.out)] = starts_digests(previous)  # so that its runs' records stay readable
         pool = {**previous, **pool}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_name(args.out.stem + ".partial.npz")
     np.savez_compressed(tmp, **pool)
-    if history:
-        history_tmp = history_file.with_name(history_file.stem + ".partial.json")
-        history_tmp.write_text(json.dumps(history, indent=1, sort_keys=True) + "\n")
-        history_tmp.replace(history_file)
     tmp.replace(args.out)
 
 

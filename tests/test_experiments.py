@@ -202,8 +202,6 @@ def test_paired_difference_compares_episode_by_episode_only_on_the_same_starts()
     assert all(row[0] != "Success rate" for row in rows) and rows[1][2] == "–"  # a constant column has no correlation
     with pytest.raises(ValueError, match=r"differ in \['seed'\]"):
         paired.paired_rows(record("ppo", [1.0]), record("humanaware_ppo", [1.0], seed=1000))
-    legacy = [{key: value for key, value in record(algo, [1.0, 2.0]).items() if key != "protocol"} for algo in ("a", "b")]
-    assert paired.paired_rows(*legacy)[0][1] == "0.00 ± 0.00"  # records of 0.3.0, before protocols were recorded
 
 
 def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
@@ -421,9 +419,8 @@ def test_training_curve_is_the_trailing_mean_of_the_last_window_episodes(tmp_pat
 
 def test_a_run_is_not_resumed_on_other_starts(tmp_path):
     """A run records the pool rows its env draws its starts from; resuming it on other rows (an upgrade that
-    rebuilt them, a 0.7.0 record of another pool, or a run begun before 0.7.0, which recorded none) is refused
-    before anything is written. A rebuild of other envs' rows does not stop it, and a 0.7.0 record (the whole
-    pool's fingerprint) of a pool whose rows for this env are today's gains their fingerprint."""
+    rebuilt them, or a record of 0.7.0 and earlier, which did not hold the rows) is refused before anything is
+    written. A rebuild of other envs' rows does not stop it."""
     spec = RunSpec(algo="ppo", env="humanaware/FeedingSawyer-v0", setting="setting1", seed=0, timesteps=400,
                    params={"n_steps": 100, "batch_size": 100, "n_epochs": 1})
     folder = train_run(spec, tmp_path, save_freq=200, progress=False)
@@ -434,8 +431,8 @@ def test_a_run_is_not_resumed_on_other_starts(tmp_path):
     refusals = [
         ({**now, "placement_starts": "0123456789abcdef"},
          r"started on humanaware/FeedingSawyer-v0's starts 0123456789abcdef; .* starts [0-9a-f]{16} from pool"),
-        ({"placement_pool": "0123456789abcdef"}, r"started on pool 0123456789abcdef \(its .* not known here\); "),
-        (None, r"a pool from before 0.7.0 \(no environment.json\)"),
+        ({"placement_pool": pool_digest()}, r"started on starts it did not record \(environment.json of .* 0.7.0 or earlier\)"),
+        (None, r"started on starts it did not record"),
     ]
     for record, message in refusals:
         recorded.unlink(missing_ok=True)
@@ -444,12 +441,6 @@ def test_a_run_is_not_resumed_on_other_starts(tmp_path):
         with pytest.raises(ConfigError, match=message):
             train_run(spec, tmp_path, save_freq=200, progress=False)
         assert final_model(folder) is None
-    for pool in (pool_digest(), "9bd137bce43d962b"):  # 0.7.0's records: this pool, and 0.7.0's (same Sawyer rows)
-        recorded.write_text(json.dumps({"placement_pool": pool}))
-        train_run(spec, tmp_path, save_freq=200, progress=False)
-        assert saved_steps(final_model(folder)) == 400
-        assert json.loads(recorded.read_text()) == {"placement_pool": pool, "placement_starts": now["placement_starts"]}
-        final_model(folder).unlink()
     recorded.write_text(json.dumps({**now, "placement_pool": "0123456789abcdef"}))  # other envs' rows rebuilt
     train_run(spec, tmp_path, save_freq=200, progress=False)
     assert saved_steps(final_model(folder)) == 400

@@ -145,14 +145,3 @@ def test_the_rebuild_benchmark_draws_its_starts_from_the_rows_it_is_given(monkey
         drawn.add(matches[0])
     env.close()
     assert drawn == {0, 1}
-
-
-def test_earlier_pools_tell_which_envs_starts_they_had():
-    """0.7.0's runs recorded only the whole pool's fingerprint; its history says which envs' rows 0.8.0 kept."""
-    old = "9bd137bce43d962b"  # 0.7.0's pool
-    assert placement.starts_in_pool(old, "feeding", "sawyer") == placement.starts_digest("feeding", "sawyer")
-    assert placement.starts_in_pool(old, "drinking", "sawyer") == placement.starts_digest("drinking", "sawyer")
-    assert placement.starts_in_pool(old, "feeding", "baxter") != placement.starts_digest("feeding", "baxter")
-    assert placement.starts_in_pool(placement.pool_digest(), "feeding", "baxter") == placement.starts_digest("feeding", "baxter")
-    assert placement.starts_in_pool("0123456789abcdef", "feeding", "sawyer") is None
-    assert placement.starts_in_pool(None, "feeding", "sawyer") is None

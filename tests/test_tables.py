@@ -6,7 +6,7 @@ import json
 import pytest
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
-from sb3_humanaware.experiments.evaluation import COLUMNS, legacy_protocol
+from sb3_humanaware.experiments.evaluation import COLUMNS
 from sb3_humanaware.experiments.tables import collect, make_table
 
 ENV = "humanaware/FeedingSawyer-v0"
@@ -65,18 +65,13 @@ def test_a_table_states_its_protocol_and_refuses_to_mix_protocols_or_budgets():
             make_table(1, records + [other])
 
 
-def test_legacy_records_read_as_the_old_protocol_and_do_not_mix_with_new_ones(tmp_path):
+def test_a_record_without_a_protocol_is_refused_with_what_to_do(tmp_path):
     old = {"run": record()["run"], "human": "co-trained", "seed": 1000, "deterministic": False,
            "summary": {key: [1.0, 0.0] for key, _ in COLUMNS}, "episodes": [{}, {}, {}]}
-    assert legacy_protocol(old) == {"human": "co-trained", "episodes": 3, "actions": "sampled",
-                                    "terminate_on_success": False}
-    folder = tmp_path / "a"
-    folder.mkdir()
-    (folder / "eval.json").write_text(json.dumps(old))
-    records = collect(tmp_path)
-    assert "episodes run to the time limit" in make_table(1, records)
-    with pytest.raises(ValueError, match="cannot share a table"):
-        make_table(1, records + [record(protocol={**PROTOCOL, "episodes": 3})])
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "eval.json").write_text(json.dumps(old))
+    with pytest.raises(ValueError, match=r"a/eval.json records no evaluation protocol .* eval <run> --replace"):
+        collect(tmp_path)
 
 
 def test_ablation_rows_hold_only_runs_that_differ_in_the_tables_own_parameter():

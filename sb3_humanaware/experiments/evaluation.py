@@ -65,12 +65,6 @@ def evaluation_protocol(env: gym.Env, human: str, episodes: int, deterministic: 
             "terminate_on_success": bool(env.unwrapped.terminate_on_success)}
 
 
-def legacy_protocol(record: dict[str, Any]) -> dict[str, Any]:
-    """The protocol of an ``eval.json`` written before protocols were recorded (0.3.0: episodes ran 200 steps)."""
-    return {"human": record.get("human", "co-trained"), "episodes": len(record["episodes"]),
-            "actions": "deterministic" if record.get("deterministic") else "sampled", "terminate_on_success": False}
-
-
 def describe_protocol(protocol: dict[str, Any], timesteps: int | None = None) -> str:
     """A protocol in words, e.g. '20 episodes, person co-trained, sampled actions, episodes end on success'."""
     ending = "episodes end on success" if protocol["terminate_on_success"] else "episodes run to the time limit"

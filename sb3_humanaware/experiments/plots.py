@@ -49,11 +49,8 @@ def scalars(folder: str | Path, tag: str) -> tuple[np.ndarray, np.ndarray]:
 def training_curve(folder: str | Path, metric: str, window: int = WINDOW) -> tuple[np.ndarray, np.ndarray]:
     """(steps, values) of a metric's mean over the last ``window`` training episodes, at each episode's end.
 
-    From the run's ``episodes.csv`` (every episode, resumed starts joined without the training they discarded);
-    for runs that have none (trained before 0.5.0), the TensorBoard means per log interval."""
+    From the run's ``episodes.csv`` (every episode, resumed starts joined without the training they discarded)."""
     episodes = training_episodes(folder)
-    if not episodes:
-        return scalars(folder, f"metrics/{metric}")
     steps = np.array([row["timesteps"] for row in episodes])
     values = np.array([row[metric] for row in episodes])
     sums = np.cumsum(np.concatenate([[0.0], values]))

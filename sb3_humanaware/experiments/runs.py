@@ -19,9 +19,7 @@ steps. Trained again with the same arguments, an unfinished run resumes from its
 (robot, person and VecNormalize statistics together); a run with other arguments is refused once it has
 trained anything, and so is a resumption whose config now gives other settings than the run started with
 (an upgrade that changed a packaged preset, an edited YAML file) or whose env now draws its starts from other
-rows of the placement pool (an upgrade that rebuilt them; runs begun before 0.7.0 recorded none). A run recorded
-by 0.7.0 holds only the whole pool's fingerprint; resumed where its env's rows are those that pool had (the
-pool's history, ``envs/data/placements_history.json``, keeps them), its record gains the rows' fingerprint.
+rows of the placement pool (an upgrade that rebuilt them).
 MADDPG, trained outside rl_zoo3, has no checkpoints.
 """
 from __future__ import annotations
@@ -39,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 import yaml
 from humanaware_envs.multiagent import parallel_env
-from humanaware_envs.placement import pool_digest, starts_digest, starts_in_pool
+from humanaware_envs.placement import pool_digest, starts_digest
 from humanaware_envs.registration import task_and_robot
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
@@ -247,23 +245,13 @@ def _environment(env: str) -> dict[str, str]:
 
 def _check_same_environment(folder: Path, env: str) -> None:
     """Refuse to resume a run whose env now draws its starts from other pool rows than it started on: its
-    episodes would mix two distributions of starts. A 0.7.0 record (the whole pool's fingerprint only) of a
-    pool known here (the shipped one, or an earlier one in its history) gains the rows' fingerprint it had."""
+    episodes would mix two distributions of starts."""
     path = folder / ENVIRONMENT_FILE
     started = json.loads(path.read_text()) if path.is_file() else {}
     now = _environment(env)
-    if "placement_starts" not in started:
-        starts = starts_in_pool(started.get("placement_pool"), *task_and_robot(env))
-        if starts == now["placement_starts"]:
-            write_atomically(path, json.dumps({**started, "placement_starts": starts}, indent=2))
-            return
     if started.get("placement_starts") != now["placement_starts"]:
-        if "placement_starts" in started:
-            then = f"{env}'s starts {started['placement_starts']}"
-        elif started:
-            then = f"pool {started.get('placement_pool')} (its {env} starts: {starts or 'not known here'})"
-        else:
-            then = f"a pool from before 0.7.0 (no {ENVIRONMENT_FILE})"
+        then = (f"{env}'s starts {started['placement_starts']}" if "placement_starts" in started
+                else f"starts it did not record ({ENVIRONMENT_FILE} of sb3-humanaware 0.7.0 or earlier)")
         raise ConfigError(
             f"{folder} started on {then}; this sb3-humanaware draws {env}'s starts {now['placement_starts']} from "
             f"pool {now['placement_pool']} (envs/data/placements.npz): finish it with the version that started it, "

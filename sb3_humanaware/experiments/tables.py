@@ -39,7 +39,6 @@ from humanaware_envs.preferences import PREFERENCE_SETTINGS
 from sb3_humanaware.experiments.evaluation import (
     COLUMNS,
     describe_protocol,
-    legacy_protocol,
     markdown_table,
     t_quantile_95,
 )
@@ -58,8 +57,11 @@ def collect(runs: str | Path) -> list[Record]:
     records = []
     for path in sorted(Path(runs).glob("**/eval.json")):
         data = json.loads(path.read_text())
+        if "protocol" not in data:
+            raise ValueError(f"{path} records no evaluation protocol (sb3-humanaware 0.3.0 or earlier): evaluate the "
+                             "run again with `sb3-humanaware eval <run> --replace`")
         records.append({"run": data["run"], "means": {key: value[0] for key, value in data["summary"].items()},
-                        "protocol": data.get("protocol") or legacy_protocol(data)})
+                        "protocol": data["protocol"]})
     return records
 
 

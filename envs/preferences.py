@@ -28,7 +28,7 @@ PREFERENCE_FEATURES: tuple[str, ...] = (
 
 HIGH_FORCE_THRESHOLD = 10.0  # newtons
 
-# The paper's Table 5; the last two columns come from the authors' settings file.
+# The paper's appendix table of preference settings; the last two columns come from the authors' settings file.
 PREFERENCE_SETTINGS: Mapping[str, tuple[float, ...]] = {
     "setting0": (0.25, 0.01, 0.05, 1.0, 1.0),
     "setting1": (0.25, 0.01, 0.5, 10.0, 10.0),

@@ -37,8 +37,9 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_humanaware.common.co_training import learning_rate_schedule
-from sb3_humanaware.humanaware_ppo import AnticipationSettings, HumanAwarePPO, UtilitySettings
-from sb3_humanaware.maddpg import MADDPG
+from sb3_humanaware.humanaware_ppo.humanaware_ppo import HumanAwarePPO
+from sb3_humanaware.humanaware_ppo.settings import AnticipationSettings, UtilitySettings
+from sb3_humanaware.maddpg.maddpg import MADDPG
 
 CONFIG_DIR = Path(__file__).parent.parent / "zoo_configs"
 #: Packaged presets besides each algorithm's default file, by name (``--config paper``).

@@ -23,7 +23,7 @@ from sb3_humanaware.common.human_in_the_loop import HISTORY_LENGTH, HumanInTheLo
 from sb3_humanaware.common.humans import HumanPolicy, PolicyHuman
 from sb3_humanaware.common.normalization import normalized
 from sb3_humanaware.humanaware_ppo.humanaware_ppo import HumanAwarePPO
-from sb3_humanaware.maddpg import MADDPG
+from sb3_humanaware.maddpg.maddpg import MADDPG
 
 #: (metric key, column title), the paper's columns first.
 COLUMNS: tuple[tuple[str, str], ...] = (

@@ -63,7 +63,7 @@ from sb3_humanaware.experiments.evaluation import (
     results_record,
     rows_csv,
 )
-from sb3_humanaware.maddpg import MADDPG
+from sb3_humanaware.maddpg.maddpg import MADDPG
 
 ENVIRONMENT_FILE = "environment.json"
 

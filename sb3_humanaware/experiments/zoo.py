@@ -45,7 +45,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_humanaware import HumanCoTraining
+from sb3_humanaware.common.co_training import HumanCoTraining
 from sb3_humanaware.common.files import save_atomically
 from sb3_humanaware.common.normalization import STATISTICS, RobotVecNormalize
 from sb3_humanaware.experiments.checkpoints import RunCheckpoint, TrainingInterrupted

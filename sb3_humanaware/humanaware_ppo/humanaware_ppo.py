@@ -43,7 +43,8 @@ from sb3_humanaware.common.vec_env import human_in_the_loop_venv, human_learner_
 from sb3_humanaware.humanaware_ppo.anticipation import FitReport, PredictorTraining, make_predictor
 from sb3_humanaware.humanaware_ppo.policies import HumanAwareActorCriticPolicy
 from sb3_humanaware.humanaware_ppo.settings import AnticipationSettings, UtilitySettings
-from sb3_humanaware.humanaware_ppo.utility import PreferencePosterior, UtilityUpdate
+from sb3_humanaware.humanaware_ppo.utility.posterior import PreferencePosterior
+from sb3_humanaware.humanaware_ppo.utility.update import UtilityUpdate
 
 SelfHumanAwarePPO = TypeVar("SelfHumanAwarePPO", bound="HumanAwarePPO")
 

@@ -15,6 +15,8 @@ Data flow per step::
 """
 from __future__ import annotations
 
+import multiprocessing
+import signal
 import warnings
 from typing import Any, Mapping, Sequence, SupportsFloat
 
@@ -33,6 +35,15 @@ HISTORY_LENGTH = 10
 BATCHED = "batched"
 _HUMAN_RNG_STREAM = 1  # an episode's human noise comes from SeedSequence([episode seed, 1]): not the env's own RNG
 _EPISODE_SEED_STREAM = 2  # the seeds of later episodes come from SeedSequence([seed, 2])
+
+
+def leave_interrupts_to_the_parent() -> None:
+    """In an env worker (a multiprocessing child, e.g. of SubprocVecEnv), ignore SIGINT and SIGTERM: a terminal's
+    Ctrl-C or a scheduler's SIGTERM reaches the whole process group, and the training process, which checkpoints
+    and then closes its workers, must find them alive. A worker still ends when its parent closes the pipe."""
+    if multiprocessing.parent_process() is not None:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)
 
 
 def person_rng(episode_seed: int) -> np.random.Generator:
@@ -120,6 +131,7 @@ class HumanInTheLoop(gym.Wrapper):
         episode_steps: int | None = None,
     ) -> None:
         super().__init__(env)
+        leave_interrupts_to_the_parent()
         for name, space in (("observation", env.observation_space), ("action", env.action_space)):
             if not isinstance(space, spaces.Dict) or set(space.spaces) != {"robot", "human"}:
                 raise ValueError(

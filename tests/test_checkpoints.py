@@ -19,7 +19,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_humanaware import HumanAwarePPO
 from sb3_humanaware.common.files import atomic_directory
-from sb3_humanaware.experiments.checkpoints import CheckpointWarning, RunCheckpoint, latest_checkpoint, saved_steps
+from sb3_humanaware.experiments.checkpoints import (
+    CheckpointWarning,
+    RunCheckpoint,
+    latest_checkpoint,
+    read_checkpoint,
+    saved_steps,
+)
+from sb3_humanaware.experiments.locks import run_lock
 from sb3_humanaware.experiments.runs import final_model, finished
 from sb3_humanaware.experiments.runs import latest_checkpoint as run_checkpoint
 
@@ -37,13 +44,15 @@ def _environment() -> dict[str, str]:
     return {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
 
 
-def _interrupt(command: list[str], signum: int, after: str) -> tuple[int, str]:
-    """Start ``command``, send ``signum`` once its output shows ``after`` (training is under way); (rc, stderr)."""
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_environment())
+def _interrupt(command: list[str], signum: int, after: str, group: bool = False) -> tuple[int, str]:
+    """Start ``command``, send ``signum`` once its output shows ``after`` (training is under way) to the main process
+    or, with ``group``, to its whole process group (as a terminal's Ctrl-C, ``timeout`` or a scheduler do); (rc, stderr)."""
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_environment(),
+                               start_new_session=group)
     assert process.stdout is not None and process.stderr is not None
     for line in process.stdout:
         if after in line:
-            process.send_signal(signum)
+            os.killpg(process.pid, signum) if group else process.send_signal(signum)
             break
     process.stdout.read()
     stderr = process.stderr.read()
@@ -100,6 +109,60 @@ def test_sigterm_saves_robot_and_person_together_and_the_rerun_skips_a_truncated
     final = saved_steps(final_model(folder))
     assert 600 <= final < 700
     assert saved_steps(folder / "human.zip") == final  # robot and person stayed in step
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_to_the_process_group_with_the_shipped_two_workers_checkpoints_and_resumes(tmp_path, signum):
+    """The shipped config runs two SubprocVecEnv workers; a signal to the whole group must not kill them first."""
+    command = _command("ppo", tmp_path, 800)  # n_envs 2 from the shipped config: 200-step rollouts
+    folder = tmp_path / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    rc, stderr = _interrupt(command, signum, after="total_timesteps", group=True)
+    assert rc == 128 + signum and f"stopped by {signal.Signals(signum).name}" in stderr, stderr[-2000:]
+    assert "Traceback" not in stderr and "Error" not in stderr
+    checkpoint, steps = run_checkpoint(folder)
+    assert 200 <= steps < 800 and saved_steps(checkpoint / "human.zip") == steps
+    done = _rerun(command)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert 800 <= saved_steps(final_model(folder)) < 1000
+    assert not list(folder.rglob("*.tmp*"))
+
+
+def test_one_run_per_folder_a_second_start_is_refused_and_a_dead_holders_lock_is_taken_over(tmp_path):
+    command = _command("ppo", tmp_path, 100_000)
+    first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_environment())
+    assert first.stdout is not None
+    for line in first.stdout:
+        if "total_timesteps" in line:
+            break
+    second = _rerun(command)
+    assert second.returncode == 1 and second.stderr.strip().splitlines()[-1].startswith("sb3-humanaware train: ")
+    assert f"is being trained by pid {first.pid} on " in second.stderr and "Traceback" not in second.stderr
+    first.kill()  # kill -9: no clean-up, the lock goes with the process
+    first.wait(timeout=60)
+    folder = tmp_path / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    with run_lock(folder):  # taken over at once
+        assert json.loads((folder / "run.lock").read_text())["pid"] == os.getpid()
+    assert (folder / "run.lock").read_text() == ""  # released
+
+
+def test_unreadable_statistics_skip_a_checkpoint_and_an_unreadable_final_model_is_set_aside(tmp_path):
+    folder = tmp_path / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    done = _rerun(_command("ppo", tmp_path, 400, "--save-freq", "200"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    checkpoint, steps = run_checkpoint(folder)
+    statistics = next(checkpoint.rglob("vecnormalize.pkl"))
+    statistics.write_bytes(statistics.read_bytes()[:40])  # truncated
+    with pytest.raises(ValueError, match="not readable VecNormalize statistics"):
+        read_checkpoint(checkpoint)
+    model = final_model(folder)
+    model.write_bytes(model.read_bytes()[:1000])  # a corrupt final model
+    (checkpoint.parent / ".600.4242.tmp").mkdir()  # what a kill -9 during a checkpoint write leaves
+    done = _rerun(_command("ppo", tmp_path, 400))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "is unreadable" in done.stderr and "set aside" in done.stderr
+    assert "skipping the unreadable checkpoint" in done.stderr
+    assert list(model.parent.glob(f"{model.name}.unreadable-*")) and saved_steps(final_model(folder)) >= 400
+    assert not (checkpoint.parent / ".600.4242.tmp").exists()
 
 
 def _cartpole_ppo() -> PPO:

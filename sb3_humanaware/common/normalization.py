@@ -53,7 +53,11 @@ def load_statistics(path: str | Path) -> VecNormalize:
     if not path.is_file():
         raise FileNotFoundError(f"no VecNormalize statistics at {path}")
     with path.open("rb") as handle, saved_by_this_version(path):
-        statistics = pickle.load(handle)  # SB3's own format (VecNormalize.load does the same)
+        try:
+            statistics = pickle.load(handle)  # SB3's own format (VecNormalize.load does the same)
+        except (pickle.UnpicklingError, EOFError, AttributeError, IndexError, TypeError) as error:
+            raise ValueError(f"{path} is not readable VecNormalize statistics (truncated or corrupt: "
+                             f"{type(error).__name__}: {error})") from None
     if not isinstance(statistics, VecNormalize):
         raise ValueError(f"{path} holds a {type(statistics).__name__}, not SB3 VecNormalize statistics")
     statistics.training = False

@@ -200,10 +200,22 @@ def make_human_vec_env(
     if vec_env_cls is None:
         vec_env_cls = SubprocVecEnv if n_envs > 1 else DummyVecEnv
     factory = partial(_batched_person_env, gym.spec(env_id), dict(env_kwargs or {}), reward_mode, history_length)
-    vec_env_kwargs = {"start_method": worker_start_method()} if issubclass(vec_env_cls, SubprocVecEnv) else None
+    vec_env_kwargs = None
+    if issubclass(vec_env_cls, SubprocVecEnv):  # an error in a worker would reach the user as a broken pipe
+        check_env_kwargs(env_id, env_kwargs or {})
+        vec_env_kwargs = {"start_method": worker_start_method()}
     venv = make_vec_env(factory, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls, vec_env_kwargs=vec_env_kwargs,
                         monitor_kwargs={"info_keywords": EPISODE_METRIC_KEYS})
     return BatchedHuman(venv, human)
+
+
+def check_env_kwargs(env_id: str, env_kwargs: Mapping[str, Any]) -> None:
+    """Make the env once here, in the main process, so that a bad keyword argument is refused with the env's own
+    one-line message (a ``ValueError``) instead of dying inside a worker."""
+    try:
+        gym.make(env_id, **env_kwargs).close()
+    except TypeError as error:
+        raise ValueError(f"{env_id}: bad env_kwargs {dict(env_kwargs)} ({error})") from None
 
 
 def worker_start_method() -> str:

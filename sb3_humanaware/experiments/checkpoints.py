@@ -34,6 +34,7 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_humanaware.common.files import atomic_directory
+from sb3_humanaware.common.normalization import load_statistics
 
 MANIFEST = "checkpoint.json"
 MODEL = "model.zip"
@@ -138,11 +139,14 @@ def saved_steps(model_zip: Path) -> int:
 
 
 def read_checkpoint(path: Path) -> int:
-    """The steps of a checkpoint folder; raises (OSError, ValueError, KeyError, BadZipFile) if any file is unreadable."""
+    """The steps of a checkpoint folder, every file read whole first; raises (OSError, ValueError, KeyError, BadZipFile)
+    if any is unreadable."""
     manifest = json.loads((path / MANIFEST).read_text())
     for name in manifest["files"]:
         if name.endswith(".zip"):
             saved_steps(path / name)  # a readable SB3 zip
+        elif name.endswith(".pkl"):
+            load_statistics(path / name)  # readable VecNormalize statistics
         elif not (path / name).is_file():
             raise FileNotFoundError(path / name)
     steps = saved_steps(path / MODEL)

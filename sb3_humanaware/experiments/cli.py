@@ -16,6 +16,7 @@ from sb3_humanaware.common.files import write_atomically
 from sb3_humanaware.experiments.checkpoints import TrainingInterrupted
 from sb3_humanaware.experiments.configs import ALGORITHMS, ConfigError, parse_pairs
 from sb3_humanaware.experiments.evaluation import describe_protocol, summary_markdown
+from sb3_humanaware.experiments.locks import RunInUse
 from sb3_humanaware.experiments.runs import (
     RunSpec,
     evaluate_run,
@@ -220,8 +221,11 @@ def main(argv: list[str] | None = None) -> None:
     args = parser().parse_args(argv)
     try:
         args.handler(args)
-    except (ConfigError, FileNotFoundError, ValueError) as error:
+    except (ConfigError, FileNotFoundError, ValueError, RunInUse) as error:
         sys.exit(f"sb3-humanaware {args.command}: {error}")
+    except PermissionError as error:
+        sys.exit(f"sb3-humanaware {args.command}: no permission to {'write' if error.errno == 13 else 'use'} "
+                 f"{error.filename}: {error.strerror}")
     except TrainingInterrupted as interrupted:
         print(f"sb3-humanaware {args.command}: {interrupted}", file=sys.stderr)
         sys.exit(128 + interrupted.signum)

@@ -347,7 +347,7 @@ def _check_types(algo: str, entry: dict[str, Any], where: str) -> None:
         if key in _SCHEDULES and isinstance(value, str):
             _check(where, key, value, _is_schedule, "a number or lin_<number> (a linear schedule)")
             continue
-        if key in _POSITIVE and hints[key] is int:
+        if key in _POSITIVE and value is not None and _matches(1, hints[key]):
             _check(where, key, value, lambda v: _is_int(v) and v >= 1, "an integer >= 1")
         _check(where, key, value, lambda v: _matches(v, hints[key]), _describe(hints[key]))
 

@@ -28,6 +28,9 @@ import csv
 import io
 import json
 import re
+import shutil
+import time
+import warnings
 import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -45,6 +48,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_humanaware.common.episode_metrics import EPISODES_CSV
 from sb3_humanaware.common.files import save_atomically, saved_by_this_version, write_atomically
 from sb3_humanaware.common.normalization import load_statistics, statistics_beside
+from sb3_humanaware.common.vec_env import check_env_kwargs
 from sb3_humanaware.experiments import checkpoints, zoo
 from sb3_humanaware.experiments.configs import (
     ALGORITHMS,
@@ -63,6 +67,7 @@ from sb3_humanaware.experiments.evaluation import (
     results_record,
     rows_csv,
 )
+from sb3_humanaware.experiments.locks import run_lock
 from sb3_humanaware.maddpg.maddpg import MADDPG
 
 ENVIRONMENT_FILE = "environment.json"
@@ -155,7 +160,15 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
     entry.update(n_timesteps=spec.timesteps, env_kwargs={**entry.get("env_kwargs", {}), "preference": spec.setting})
     entry = merge_params(entry, spec.params)
     validate_entry(spec.algo, entry, where="--params")
+    check_env_kwargs(spec.env, entry.get("env_kwargs", {}))
     folder = spec.folder(runs)
+    with run_lock(folder):
+        return _train_locked(spec, folder, entry, save_freq, progress)
+
+
+def _train_locked(spec: RunSpec, folder: Path, entry: dict[str, Any], save_freq: int, progress: bool) -> Path:
+    """:func:`train_run` once the run folder is this process's: set aside what a crash left, then start or resume."""
+    _clear_leftovers(folder)
     if (folder / "run.json").is_file() and read_spec(folder) != spec and _trained_anything(folder):
         raise ConfigError(f"{folder} holds a run with other arguments ({read_spec(folder)}); choose another --name or --runs")
     done = (folder / "run.json").is_file() and finished(folder)
@@ -184,6 +197,26 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
     arguments += ["-n", str(steps)] + (["-P"] if progress else [])
     zoo.run(["train", *arguments])
     return folder
+
+
+def _clear_leftovers(folder: Path) -> None:
+    """Remove the temporary folders and files of writes a crash cut short (``kill -9`` during a checkpoint), and set
+    aside an unreadable final model with a warning, so that the run resumes from its last readable checkpoint."""
+    for leftover in folder.glob("zoo/*/*/checkpoints/.*.tmp"):
+        shutil.rmtree(leftover, ignore_errors=True)
+    for leftover in [*folder.glob(".*.tmp*"), *folder.glob("zoo/*/*/.*.tmp*")]:
+        leftover.unlink(missing_ok=True)
+    model = final_model(folder) if (folder / "run.json").is_file() else None
+    if model is None:
+        return
+    try:
+        checkpoints.saved_steps(model)
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as error:
+        aside = model.with_name(f"{model.name}.unreadable-{time.strftime('%Y%m%d-%H%M%S')}")
+        model.rename(aside)
+        warnings.warn(f"the final model {model} is unreadable ({type(error).__name__}: {error}); set aside as "
+                      f"{aside.name}, resuming from the last readable checkpoint", checkpoints.CheckpointWarning,
+                      stacklevel=3)
 
 
 def _train_maddpg(spec: RunSpec, folder: Path, entry: dict[str, Any]) -> None:

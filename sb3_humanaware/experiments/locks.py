@@ -1,0 +1,60 @@
+"""One run per folder: a lock that names its holder and goes with it.
+
+:func:`run_lock` holds an advisory ``flock`` on ``<run>/run.lock`` while a process trains the run, and writes its
+holder there (pid, host, start time). The operating system drops the lock when the process ends, however it
+ends (``kill -9`` included), so a lock is taken over exactly when its holder is gone; a second start while it
+lives is refused with one line naming it. (``flock`` is per host: two hosts sharing a folder over NFS are not
+kept apart.)
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import socket
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+LOCK_FILE = "run.lock"
+
+
+class RunInUse(RuntimeError):
+    """Another process holds the run folder."""
+
+
+@contextmanager
+def run_lock(folder: Path) -> Iterator[None]:
+    """Hold ``folder``'s lock for the block; raise :class:`RunInUse` (naming the holder) if another process has it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / LOCK_FILE
+    handle = path.open("a+")
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            raise RunInUse(f"{folder} is being trained by {_describe(handle.read())}: wait for it to end, or "
+                           "choose another --name, --seed or --runs") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                 "started": time.strftime("%Y-%m-%d %H:%M:%S %Z")}) + "\n")
+        handle.flush()
+        try:
+            yield
+        finally:
+            handle.seek(0)
+            handle.truncate()
+            fcntl.flock(handle, fcntl.LOCK_UN)
+    finally:
+        handle.close()
+
+
+def _describe(text: str) -> str:
+    try:
+        holder = json.loads(text)
+        return f"pid {holder['pid']} on {holder['host']} since {holder['started']}"
+    except (ValueError, KeyError, TypeError):
+        return "another process"

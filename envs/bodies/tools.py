@@ -18,14 +18,15 @@ import numpy as np
 import pybullet as p
 
 __all__ = ["TOOL_CANONICAL", "UPSTREAM_TO_BODY", "CUP_BOTTOM", "CUP_TOP", "CUP_INNER_RADIUS",
-           "TOOL_CORE", "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK", "spoon", "cup", "cup_parts", "wiper"]
+           "CUP_FLOOR_Z", "CUP_RIM_Z", "CUP_FLOOR_RADIUS", "CUP_RIM_RADIUS", "CUP_PROFILES", "CUP_RIM", "TOOL_CORE", "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK", "spoon", "cup", "cup_parts", "wiper"]
 
 TOOL_CANONICAL: dict[str, str] = {
     "spoon": "bowl centred on the body origin, plate top at z +0.0015, opening towards body +z, "
              "rims up to z 0.012; handle along body -y (y -0.029 to -0.149, at z +0.012). "
              "Upright: body z = world z. Mass 1 kg.",
-    "cup": "axis along body +z; inner bottom centre (0, 0, -0.01), rim (top) centre (0, 0, 0.115); "
-           "inner radius 0.045, walls 0.004 thick. Upright: body z = world z. Mass 1 kg.",
+    "cup": "the reference mesh's origin, axis along body +z (mesh +y); tapered as the reference's: inner "
+           "floor at z 0.0074, rim at z 0.1275, inner radius 0.028 at the floor to 0.042 at the rim, walls "
+           "0.004 thick. Upright: body z = world z. Mass 1 kg.",
     "wiper": "reference URDF frame: handle box centred 0.01 below the base frame, link 0 'tool' box "
              "0.035 below the base, link 1 'cloth' box a further 0.004 below; the cloth (link 1, "
              "the wiping surface) faces body -z. 0.1 kg per link.",
@@ -38,11 +39,27 @@ UPSTREAM_TO_BODY: dict[str, tuple[float, float, float, float]] = {
     "wiper": (0.0, 0.0, 0.0, 1.0),
 }
 
+#: the reference's cup "bottom" and "top centre" points (its reward and in-cup check use them; they are
+#: not the physical floor and rim: those are ``CUP_FLOOR_Z`` and ``CUP_RIM_Z``)
 CUP_BOTTOM = (0.0, 0.0, -0.01)
 CUP_TOP = (0.0, 0.0, 0.115)
-CUP_INNER_RADIUS = 0.045
-#: a point inside each tool's solid, body frame (the spoon's plate centre, the cup's bottom disc centre)
-TOOL_CORE = {"spoon": (0.0, 0.0, -0.0035), "cup": (0.0, 0.0, -0.012)}
+#: The reference cup's inner profile (plastic_coffee_cup_vhacd.obj at scale 0.045, 68 convex pieces),
+#: measured by ray casts from its axis: floor at 0.0074; inner radius 0.028 at 0.01, 0.0312 at 0.02,
+#: 0.0347 at 0.05, 0.0395 at 0.09, 0.0405 from 0.10 to the rim at 0.1275 (outer radius 0.048 there).
+#: Ours is the straight cone through those points (within 2 mm of them).
+CUP_FLOOR_Z = 0.0074
+CUP_RIM_Z = 0.1275
+CUP_FLOOR_RADIUS = 0.028
+CUP_RIM_RADIUS = 0.042
+CUP_INNER_RADIUS = 0.045  # the former straight cup (``profile="straight"``), kept for comparisons
+CUP_PROFILES = ("tapered", "straight")
+#: a point inside each tool's solid, body frame (the spoon's plate centre, the cup's bottom disc centre;
+#: the cup's floor disc is 4 mm thick, so its centre is 2 mm under the floor in both profiles)
+TOOL_CORE = {"spoon": (0.0, 0.0, -0.0035), "cup": (0.0, 0.0, CUP_FLOOR_Z - 0.002),
+             "straight cup": (0.0, 0.0, CUP_BOTTOM[2] - 0.002)}
+#: the rim of each cup profile: (height of its top edge, radius of the wall's middle there), body frame
+CUP_RIM: dict[str, tuple[float, float]] = {"tapered": (CUP_RIM_Z, CUP_RIM_RADIUS + 0.002),
+                                           "straight": (CUP_TOP[2], CUP_INNER_RADIUS + 0.002)}
 SPOON_BOWL_HALF = (0.016, 0.025)  # half width (x) and half length (y) of the spoon's plate
 WIPER_CLOTH_LINK = 1
 
@@ -106,28 +123,43 @@ def spoon(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[flo
     return _boxes_body(client, 1.0, boxes, (0.75, 0.75, 0.8, 1.0), pos, orn)
 
 
-def cup_parts(n_walls: int = 14) -> tuple[list[tuple], list[tuple]]:
-    """The cup's primitives: ``n_walls`` wall boxes (half extents, pos, orn) and the bottom
-    cylinder (radius, length, pos), in the body frame."""
+def cup_parts(n_walls: int = 14, profile: str = "tapered") -> tuple[list[tuple], list[tuple]]:
+    """The cup's primitives: ``n_walls`` wall boxes (half extents, pos, orn) and the floor cylinder
+    (radius, length, pos), in the body frame.
+
+    ``tapered`` (default) follows the reference cup's inner profile: each wall box leans out so that its
+    inner face runs from ``CUP_FLOOR_RADIUS`` at the floor to ``CUP_RIM_RADIUS`` at the rim.
+    ``straight`` is the former cup: inner radius ``CUP_INNER_RADIUS``, floor at z -0.01, rim at 0.115.
+    """
+    if profile not in CUP_PROFILES:
+        raise ValueError(f"unknown cup profile {profile!r}; allowed: {list(CUP_PROFILES)}")
     thick = 0.004
-    bottom_z, top_z = CUP_BOTTOM[2], CUP_TOP[2]
-    z0 = bottom_z - thick  # underside of the bottom disc
-    half_h = (top_z - z0) / 2
-    apothem = CUP_INNER_RADIUS + thick / 2
-    half_side = (CUP_INNER_RADIUS + thick) * np.tan(np.pi / n_walls)  # outer edges meet: no gaps
+    if profile == "tapered":
+        floor_z, rim_z, r_floor, r_rim = CUP_FLOOR_Z, CUP_RIM_Z, CUP_FLOOR_RADIUS, CUP_RIM_RADIUS
+    else:
+        floor_z, rim_z, r_floor, r_rim = CUP_BOTTOM[2], CUP_TOP[2], CUP_INNER_RADIUS, CUP_INNER_RADIUS
+    z0 = floor_z - thick  # underside of the floor disc
+    lean = np.arctan2(r_rim - r_floor, rim_z - z0)  # wall angle from the vertical
+    half_h = (rim_z - z0) / (2 * np.cos(lean))  # half length of a wall along its own (leaning) axis
+    r_mid = (r_floor + r_rim) / 2 + thick / (2 * np.cos(lean))  # axis distance of a wall's centre
+    # outer edges meet at the rim (the widest ring); lower down neighbours overlap outside the cavity
+    half_side = (r_rim + thick) * np.tan(np.pi / n_walls)
     boxes = []
     for k in range(n_walls):
         a = 2 * np.pi * k / n_walls
-        boxes.append(((thick / 2, half_side, half_h), (apothem * np.cos(a), apothem * np.sin(a), z0 + half_h),
-                      tuple(p.getQuaternionFromEuler((0.0, 0.0, a)))))
-    bottom = [(CUP_INNER_RADIUS + thick, thick, (0.0, 0.0, bottom_z - thick / 2))]
+        # lean the box out about its tangent axis (box y), then turn it to its place on the ring
+        orn = p.multiplyTransforms((0, 0, 0), p.getQuaternionFromEuler((0.0, 0.0, a)),
+                                   (0, 0, 0), p.getQuaternionFromEuler((0.0, lean, 0.0)))[1]
+        centre = (r_mid * np.cos(a), r_mid * np.sin(a), (z0 + rim_z) / 2)
+        boxes.append(((thick / 2, half_side, half_h), centre, tuple(orn)))
+    bottom = [(r_floor + thick, thick, (0.0, 0.0, floor_z - thick / 2))]
     return boxes, bottom
 
 
 def cup(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float] = _IDENTITY,
-        n_walls: int = 14) -> int:
-    """Cup: a bottom disc and a ring of ``n_walls`` (at most 15) thin boxes, inner radius 0.045, 1 kg."""
-    boxes, bottom = cup_parts(n_walls)
+        n_walls: int = 14, profile: str = "tapered") -> int:
+    """Cup: a floor disc and a ring of ``n_walls`` (at most 15) thin boxes, 1 kg (see ``cup_parts``)."""
+    boxes, bottom = cup_parts(n_walls, profile)
     return _boxes_body(client, 1.0, boxes, CUP_COLOR, pos, orn, cylinders=bottom)
 
 

@@ -29,7 +29,7 @@ Every joint's default velocity motor is disabled: on zero-mass joints those moto
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -44,7 +44,7 @@ __all__ = [
     "RIGHT_FOOT", "LEFT_THIGH", "LEFT_SHIN", "LEFT_FOOT",
     "HumanSpec", "SPECS", "MASS_FRACTIONS", "BASE_LOWER_DEG", "BASE_UPPER_DEG",
     "SEATED_POSE", "BED_BASE_POS", "BED_BASE_ORN", "PARK_POS", "WIPE_CAPSULES",
-    "build_human", "Human", "arm_surface_targets",
+    "build_human", "human_spec", "Human", "arm_surface_targets", "Face", "LIPS_FACE",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -200,6 +200,18 @@ SPECS: dict[str, HumanSpec] = {
         cranium=(0.074, 0.046, (0.0, 0.0, 0.110)),
         face=((0.046, (0.0, -0.046, 0.0)), (0.041, (0.0, -0.042, 0.055))),
     ),
+}
+
+#: Face spheres (radius, centre in the head link frame) whose front at the mouth matches the reference's
+#: head mesh: there the mesh's surface lies at head y -0.1131 (male) / -0.1015 (female) along -y at
+#: mouth height (ray casts in Assistive Gym 1.0), so its mouth target (``mouth_offset``) is 3.1 / 1.5 mm
+#: inside the head. The default lower face sphere sits lower and further back, leaving the target
+#: 1.5-1.6 cm in front of the face. Here it is centred at mouth height, its front at the mesh's surface;
+#: the upper face sphere is the default one. (Drinking uses it: its water pools at the lips.)
+Face = tuple[tuple[float, tuple[float, float, float]], ...]
+LIPS_FACE: dict[str, Face] = {
+    "male": ((0.050, (0.0, -0.1131 + 0.050, 0.03)), SPECS["male"].face[1]),
+    "female": ((0.046, (0.0, -0.1015 + 0.046, 0.03)), SPECS["female"].face[1]),
 }
 
 # --------------------------------------------------------------------------------------------
@@ -408,19 +420,29 @@ def _apply_filters(client: int, body: int, filters: Mapping[int, tuple[int, int]
         p.setCollisionFilterGroupMask(body, link, group, mask, physicsClientId=client)
 
 
+def human_spec(gender: str, face: Face | None = None) -> HumanSpec:
+    """The gender's spec, with other face spheres if ``face`` is given (as many as ``FACE_LINKS``)."""
+    if gender not in SPECS:
+        raise ValueError(f"unknown gender {gender!r}; allowed: {sorted(SPECS)}")
+    if face is None:
+        return SPECS[gender]
+    if len(face) != len(FACE_LINKS):
+        raise ValueError(f"a face has {len(FACE_LINKS)} spheres (radius, centre), got {len(face)}")
+    return replace(SPECS[gender], face=tuple(face))
+
+
 def build_human(client: int, gender: str, controllable: Sequence[int],
                 base_pos: Sequence[float] | None = None,
-                base_orn: Sequence[float] = _IDENTITY, fixed_base: bool = True) -> int:
+                base_orn: Sequence[float] = _IDENTITY, fixed_base: bool = True, face: Face | None = None) -> int:
     """Create the person and return its body id.
 
     :param controllable: joints driven by the policy; they keep their mass. All other links get
         mass 0 and are rigid. Every joint's default velocity motor is disabled.
     :param base_pos: chest position; default: standing on z = 0 at the origin.
     :param fixed_base: static chest (mass 0). ``False`` gives it 0.1 m, e.g. to let a body settle.
+    :param face: the face spheres (default: the gender's, ``SPECS[gender].face``), see ``human_spec``.
     """
-    if gender not in SPECS:
-        raise ValueError(f"unknown gender {gender!r}; allowed: {sorted(SPECS)}")
-    spec = SPECS[gender]
+    spec = human_spec(gender, face)
     ctrl = _check_controllable(controllable)
     ctrl_set = set(ctrl.tolist())
     if base_pos is None:
@@ -467,16 +489,18 @@ class Human:
     """A person in the scene: limits, pose, clamping, named points, parking.
 
     :param controllable: joints the policy drives (e.g. ``HEAD_JOINTS`` or ``RIGHT_ARM_JOINTS``).
+    :param face: face spheres other than the gender's default (a task's, e.g. ``LIPS_FACE``).
     """
 
     def __init__(self, client: int, gender: str, controllable: Sequence[int],
-                 base_pos: Sequence[float] | None = None, base_orn: Sequence[float] = _IDENTITY):
+                 base_pos: Sequence[float] | None = None, base_orn: Sequence[float] = _IDENTITY,
+                 face: Face | None = None):
         self.client = client
         self.gender = gender
         self.controllable = _check_controllable(controllable)
-        self.body = build_human(client, gender, self.controllable, base_pos, base_orn)
+        self.body = build_human(client, gender, self.controllable, base_pos, base_orn, face=face)
         self._filters = _link_filters(set(self.controllable.tolist()), fixed_base=True)
-        self.spec = SPECS[gender]
+        self.spec = human_spec(gender, face)
         self.base_lower = np.deg2rad(BASE_LOWER_DEG)
         self.base_upper = np.deg2rad(BASE_UPPER_DEG)
         self.limit_scale = 1.0

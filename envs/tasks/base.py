@@ -17,7 +17,7 @@ import numpy as np
 import pybullet as p
 from gymnasium import spaces
 
-from humanaware_envs.bodies.human import Human
+from humanaware_envs.bodies.human import Face, Human
 from humanaware_envs.bodies.robot import Robot
 from humanaware_envs.bodies.robot_specs import robot_spec
 from humanaware_envs.placement import Placement, placement_for
@@ -118,7 +118,8 @@ class AssistiveEnv(gym.Env):
         )
         c = self.world.client
         p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 0, physicsClientId=c)
-        self.humans = {g: Human(c, g, self.human_joints, *self._human_base_pose(g)) for g in GENDERS}
+        self.humans = {g: Human(c, g, self.human_joints, *self._human_base_pose(g), face=self._human_face(g))
+                       for g in GENDERS}
         for human in self.humans.values():
             human.park()
         self.human = self.humans["male"]
@@ -156,6 +157,10 @@ class AssistiveEnv(gym.Env):
     def _human_start_angles(self, human: Human, rng: np.random.Generator) -> dict[int, float]:
         """Joint angles of the person at the start of an episode."""
         raise NotImplementedError
+
+    def _human_face(self, gender: str) -> Face | None:
+        """The person's face spheres for this task (``None``: the gender's default, ``SPECS[gender].face``)."""
+        return None
 
     def _build_furniture(self) -> list[int]:
         """Create the furniture; return the bodies the robot must not start inside."""

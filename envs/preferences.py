@@ -73,3 +73,20 @@ def resolve_preference_weights(
             "(or pass preference_weights=)"
         )
     return np.array(PREFERENCE_SETTINGS[preference], dtype=np.float64)
+
+
+def preference_features(ee_speed: float, total_force: float, tool_force: float, tool_is_nontarget: bool,
+                        hits: int = 0, mouth_speed: float = 0.0) -> np.ndarray:
+    """The five raw features of one step, ``PREFERENCE_FEATURES`` order (Assistive Gym's ``human_preferences``).
+
+    :param ee_speed: end-effector speed.
+    :param total_force: normal force of the robot body and the whole tool on the person.
+    :param tool_force: the tool's force at the target (the spoon or cup; Bed Bathing: the cloth link).
+    :param tool_is_nontarget: Feeding and Drinking count the tool in ``force_nontarget`` (the reference's
+        ``-total``); other tasks count only what is not the tool's target force (``-(total - tool)``).
+    :param hits: particles that touched the person this step.
+    :param mouth_speed: summed speed of the particles that entered the mouth this step.
+    """
+    nontarget = total_force if tool_is_nontarget else total_force - tool_force
+    high = -tool_force if tool_force >= HIGH_FORCE_THRESHOLD else 0.0
+    return np.array([-ee_speed, -nontarget, high, -float(hits), -mouth_speed])

@@ -11,7 +11,7 @@ import pybullet as p
 
 from humanaware_envs.bodies import furniture, human as human_body, tools
 from humanaware_envs.bodies.human import Human
-from humanaware_envs.preferences import HIGH_FORCE_THRESHOLD
+from humanaware_envs.preferences import preference_features
 from humanaware_envs.tasks.base import AssistiveEnv, StepTerms
 
 CLEAR_RADIUS = 0.025
@@ -114,13 +114,8 @@ class BedBathingEnv(AssistiveEnv):
         closest = p.getClosestPoints(self.tool, self.human.body, 5.0, physicsClientId=c)
         distance = min(pt[8] for pt in closest) if closest else 5.0
         robot_force, wiper_force, cloth_force, _ = self._forces
-        features = np.array([
-            -np.linalg.norm(self.robot.ee_velocity()),
-            -(robot_force + wiper_force - cloth_force),
-            -cloth_force if cloth_force >= HIGH_FORCE_THRESHOLD else 0.0,
-            0.0,
-            0.0,
-        ])
+        features = preference_features(float(np.linalg.norm(self.robot.ee_velocity())), robot_force + wiper_force,
+                                       cloth_force, tool_is_nontarget=False)
         reward = -distance + WIPE_REWARD * cleared_now
         success = self.cleared >= SUCCESS_FRACTION * len(self._remaining)
         return StepTerms(reward, features, success, self.cleared)

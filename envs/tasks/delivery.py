@@ -6,7 +6,7 @@ the particle lattice, the rewards per particle and Drinking's cup-tilt term.
 """
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import ClassVar, Sequence
 
 import numpy as np
 import pybullet as p
@@ -14,14 +14,23 @@ import pybullet as p
 from humanaware_envs.bodies import furniture, human as human_body, tools
 from humanaware_envs.bodies.human import Human
 from humanaware_envs.particles import Particles
-from humanaware_envs.preferences import HIGH_FORCE_THRESHOLD
+from humanaware_envs.preferences import preference_features
 from humanaware_envs.tasks.base import AssistiveEnv, StepTerms
 
 HEAD_START_DEGREES = 30.0
 CUP_CHECK_RADIUS = 0.05  # water within this radius of the cup axis is still in the cup
 MOUNT_LINKS = 3  # robot links (after the base) that may overlap the wheelchair they are mounted on
 SPOON_REACH = 0.12  # metres from the end effector to the spoon's bowl
-CUP_REACH = 0.06  # metres from the end effector to the cup's axis
+#: The reference's grip on the cup: the cup origin's offset from the end effector, world axes, when the
+#: end effector has the Drinking task orientation (measured in Assistive Gym 1.0 after reset; Baxter shares
+#: Sawyer's gripper and offsets; Panda, absent from the reference, gets the common 5 cm below)
+CUP_GRIP: dict[str, tuple[float, float, float]] = {
+    "sawyer": (-0.008, 0.0, -0.05), "baxter": (-0.008, 0.0, -0.05),
+    "jaco": (0.0, -0.005, -0.05), "pr2": (-0.01, 0.0, -0.05),
+}
+CUP_GRIP_DEFAULT = (0.0, 0.0, -0.05)
+#: the reference's cup frame for reward and particles, in its mesh frame: translate (0, 0.06, 0), then Rx(π/2)
+REFERENCE_CUP_FRAME = ((0.0, 0.06, 0.0), tuple(p.getQuaternionFromEuler((np.pi / 2, 0.0, 0.0))))
 
 
 class MouthDeliveryEnv(AssistiveEnv):
@@ -91,14 +100,10 @@ class MouthDeliveryEnv(AssistiveEnv):
         distance = float(np.linalg.norm(mouth - self.delivery_point()))
         reward = -distance + self.mouth_reward * events.entered_mouth - self.spill_penalty * events.spilled
         reward += self._extra_reward()
-        tool_force = self._tool_force
-        features = np.array([
-            -np.linalg.norm(self.robot.ee_velocity()),
-            -(self._robot_force + tool_force),  # the tool touching the face counts as non-target
-            -tool_force if tool_force >= HIGH_FORCE_THRESHOLD else 0.0,
-            -events.hit,
-            -events.mouth_speed,
-        ])
+        # the tool touching the face counts as non-target force
+        features = preference_features(float(np.linalg.norm(self.robot.ee_velocity())),
+                                       self._robot_force + self._tool_force, self._tool_force,
+                                       tool_is_nontarget=True, hits=events.hit, mouth_speed=events.mouth_speed)
         progress = self.particles.in_mouth
         return StepTerms(reward, features, progress >= self.success_count, progress)
 
@@ -174,22 +179,30 @@ class DrinkingEnv(MouthDeliveryEnv):
     spill_penalty = 1.0
     success_count = 48
     tilt_weight = 0.1
-    tool_reach = CUP_REACH
     tool_name = "cup"
+    cup_profile = "tapered"  # a key of tools.CUP_RIM
 
     def _build_tool(self) -> int:
-        return tools.cup(self.client)
+        return tools.cup(self.client, profile=self.cup_profile)
+
+    def _human_face(self, gender: str) -> human_body.Face:
+        """The face spheres that put the mouth target just inside the face, as the reference's head mesh."""
+        return human_body.LIPS_FACE[gender]
+
+    def _tool_pose_offset(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reference's grip: at the task orientation the cup hangs ``CUP_GRIP`` from the end effector
+        (world axes), upright, its body axes along the world's (measured in Assistive Gym 1.0)."""
+        grip = np.asarray(CUP_GRIP.get(self.robot_name, CUP_GRIP_DEFAULT))
+        rotation = np.asarray(p.getMatrixFromQuaternion(self.task_orientation)).reshape(3, 3)
+        _, inverse = p.invertTransform((0, 0, 0), self.task_orientation)
+        return rotation.T @ grip, np.asarray(inverse)
 
     def delivery_point(self) -> np.ndarray:
         pos, orn = self.tool_position, self.tool_orientation
         return np.asarray(p.multiplyTransforms(pos, orn, tools.CUP_TOP, (0, 0, 0, 1))[0])
 
     def _extra_reward(self) -> float:
-        """Assistive Gym's tilt term: roll of the cup frame (cup ∘ Rx(π/2)) against π/2."""
-        pos, orn = self.tool_position, self.tool_orientation
-        _, frame = p.multiplyTransforms(pos, orn, (0, 0, 0), p.getQuaternionFromEuler((np.pi / 2, 0, 0)))
-        roll = p.getEulerFromQuaternion(frame)[0]
-        return -self.tilt_weight * abs(roll - np.pi / 2)
+        return self.tilt_weight * cup_tilt_term(self.tool_orientation)
 
     def _inside_tool(self, positions: np.ndarray) -> np.ndarray:
         pos, orn = self.tool_position, self.tool_orientation
@@ -197,3 +210,21 @@ class DrinkingEnv(MouthDeliveryEnv):
         local = (positions - pos) @ rot  # world -> cup frame (rows times R = R^T applied)
         bottom, top = tools.CUP_BOTTOM[2], tools.CUP_TOP[2]
         return (np.hypot(local[:, 0], local[:, 1]) < CUP_CHECK_RADIUS) & (local[:, 2] > bottom) & (local[:, 2] < top)
+
+
+def reference_cup_frame(cup_orientation: Sequence[float]) -> tuple[float, float, float, float]:
+    """Orientation of the reference's cup frame for one of our cup orientations.
+
+    Our body is the reference mesh turned by ``tools.UPSTREAM_TO_BODY["cup"]``; the reference composes its
+    mesh pose with ``REFERENCE_CUP_FRAME`` (drinking.py, step and get_water_rewards).
+    """
+    _, to_mesh = p.invertTransform((0, 0, 0), tools.UPSTREAM_TO_BODY["cup"])
+    _, mesh = p.multiplyTransforms((0, 0, 0), cup_orientation, (0, 0, 0), to_mesh)
+    return tuple(p.multiplyTransforms((0, 0, 0), mesh, *REFERENCE_CUP_FRAME)[1])
+
+
+def cup_tilt_term(cup_orientation: Sequence[float]) -> float:
+    """The reference's unweighted tilt term, -|roll of its cup frame - π/2| (upright: -π/2; tilted 90°
+    towards the person: 0; away from them: -π; it jumps from -π/2 to -3π/2 just past upright away)."""
+    roll = p.getEulerFromQuaternion(reference_cup_frame(cup_orientation))[0]
+    return -abs(roll - np.pi / 2)

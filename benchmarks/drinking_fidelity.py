@@ -1,0 +1,177 @@
+"""Drinking against the reference: the lip pour (``humanaware_envs.scripted.LipPour``) on the same seeds.
+
+    PYTHONPATH=. python benchmarks/drinking_fidelity.py --sim ours --variant faithful --seeds 6
+    PYTHONPATH=. python benchmarks/drinking_fidelity.py --sim ours --variant before --seeds 6
+    AG_SRC=/path/to/assistive-gym PYTHONPATH=. ../agvenv/bin/python benchmarks/drinking_fidelity.py --sim reference --seeds 6
+
+(the reference's Python: ``benchmarks/reference_sim.py``). Each seed is one 200-step episode (no early
+end at success), impairment none, gender drawn as the env draws it, the person still. Printed: one JSON
+line per episode (water delivered to the mouth, spilled, success, task reward without preferences,
+episode sums of the five preference features) and a summary line (means ± s.e.m. over the seeds).
+
+Variants of ours: ``faithful`` is today's DrinkingEnv (tapered cup, the reference's grip and tilt
+frame, the face that puts the mouth target just inside it); ``before`` is Drinking before that change
+(straight cup, cup 6 cm ahead of the end effector and spun 90°, default face, the tilt term in the
+wrong frame). The two simulators' seeds draw different starts: the comparison is of distributions.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any, Callable
+
+import numpy as np
+import pybullet as p
+
+from humanaware_envs.bodies import tools
+from humanaware_envs.preferences import PREFERENCE_FEATURES
+from humanaware_envs.registration import EPISODE_STEPS
+from humanaware_envs.scripted import LipPour, ScriptedDrinker
+from humanaware_envs.tasks.base import ACTION_SCALE, AssistiveEnv
+from humanaware_envs.tasks.delivery import DrinkingEnv
+from humanaware_envs.world import FRAME_SKIP
+
+from env_speed import PhysicsClock  # benchmarks/ is on the path when run as a script
+
+REFERENCE_JOINT_SPEED = 4 * 5 * 0.005 * ACTION_SCALE  # sub-steps × frames × gain × 0.25: radians per step at |a| 1
+BEFORE_CUP_REACH = 0.06  # the former grip: the cup's axis this far ahead of the end effector
+
+
+class DrinkingBefore(DrinkingEnv):
+    """Drinking as it was before it was made faithful (for paired comparisons)."""
+
+    cup_profile = "straight"
+    tool_name = "straight cup"
+    tool_reach = BEFORE_CUP_REACH
+
+    def _human_face(self, gender: str) -> None:
+        return None
+
+    def _tool_pose_offset(self) -> tuple[np.ndarray, np.ndarray]:
+        return AssistiveEnv._tool_pose_offset(self)
+
+    def _extra_reward(self) -> float:
+        """The former tilt term: roll of our body ∘ Rx(π/2) against π/2 (our body, not the reference mesh)."""
+        _, frame = p.multiplyTransforms((0, 0, 0), self.tool_orientation, (0, 0, 0),
+                                        p.getQuaternionFromEuler((np.pi / 2, 0, 0)))
+        return -self.tilt_weight * abs(p.getEulerFromQuaternion(frame)[0] - np.pi / 2)
+
+
+VARIANTS: dict[str, type[DrinkingEnv]] = {"faithful": DrinkingEnv, "before": DrinkingBefore}
+
+
+def ours_episode(env: DrinkingEnv, seed: int) -> dict[str, Any]:
+    """One lip-pour episode of ours: its statistics and env CPU seconds."""
+    cpu = time.process_time()
+    env.reset(seed=seed)
+    drinker = ScriptedDrinker(env)
+    task_reward, features, info = 0.0, np.zeros(len(PREFERENCE_FEATURES)), {}
+    with PhysicsClock() as clock:  # the episode's stepSimulation calls: FRAME_SKIP per step
+        for _ in range(EPISODE_STEPS):
+            _, reward, _, _, info = env.step(drinker())
+            task_reward += reward
+            features += info["preference_features"]
+    water = env.particles
+    row = _row(seed, info["gender"], water.in_mouth, water.count - water.in_mouth - int(water.live.sum()),
+               bool(info["success"]), task_reward, features, time.process_time() - cpu)
+    row["physics_ms_per_step_sim"] = round(1e3 * clock.seconds / (FRAME_SKIP * EPISODE_STEPS), 2)
+    return row
+
+
+def _row(seed: int, gender: str, delivered: int, spilled: int, success: bool, task_reward: float,
+         features: np.ndarray, cpu: float) -> dict[str, Any]:
+    return {"seed": seed, "gender": gender, "delivered": int(delivered), "spilled": int(spilled),
+            "success": bool(success), "task_reward": float(task_reward),
+            **{f"feature/{n}": float(v) for n, v in zip(PREFERENCE_FEATURES, features)}, "cpu_s": round(cpu, 1)}
+
+
+class ReferenceCupArm:
+    """``CupArm`` of a reference Drinking env (Assistive Gym 1.0), in our cup convention."""
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        self.robot = env.robot
+        self.task_orientation = np.asarray(env.get_quaternion(env.robot.toc_ee_orient_rpy["drinking"]))
+        self.joint_speed = REFERENCE_JOINT_SPEED
+
+    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        pos, orn = self.robot.get_pos_orient(self.robot.right_end_effector)
+        return np.asarray(pos), np.asarray(orn)
+
+    def cup_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        pos, mesh = self.env.tool.get_base_pos_orient()
+        orn = p.multiplyTransforms((0, 0, 0), mesh, (0, 0, 0), tools.UPSTREAM_TO_BODY["cup"])[1]
+        return np.asarray(pos), np.asarray(orn)
+
+    def mouth(self) -> np.ndarray:
+        return np.asarray(self.env.target_pos)
+
+    def arm_angles(self) -> np.ndarray:
+        return np.asarray(self.robot.get_joint_angles(self.robot.right_arm_joint_indices))
+
+    def ik(self, pos: np.ndarray, orn: np.ndarray, rest: np.ndarray) -> np.ndarray:
+        return np.asarray(self.robot.ik(self.robot.right_end_effector, pos, orn, self.robot.right_arm_ik_indices,
+                                        max_iterations=100, use_current_as_rest=True))
+
+
+def reference_episode(robot: str, seed: int) -> dict[str, Any]:
+    """One lip-pour episode of the reference; preference features read from its ``human_preferences``."""
+    import reference_sim  # benchmarks/ is on the path when run as a script
+
+    cpu = time.process_time()
+    env = reference_sim.make_env("drinking", robot, gender="random", seed=seed)
+    pour = LipPour(ReferenceCupArm(env), tools.CUP_RIM["tapered"])  # the reference rim: z 0.1275, r ≈ 0.044
+    keys = ("reward_velocity", "reward_force_nontarget", "reward_high_target_forces", "reward_food_hit_human",
+            "reward_food_velocities")
+    task_reward, features, info = 0.0, np.zeros(len(keys)), {}
+    for _ in range(EPISODE_STEPS):
+        action = pour().astype(np.float32)
+        (_, reward, _, info), seen = reference_sim.locals_at_return(
+            [type(env).human_preferences, type(env).step], lambda: env.step(action))
+        task_reward += float(reward) - float(seen["step"]["preferences_score"])
+        features += [float(seen["human_preferences"][k]) for k in keys]
+    delivered = int(env.task_success)
+    spilled = env.total_water_count - delivered - len(env.waters)
+    row = _row(seed, env.human.gender, delivered, spilled, bool(info["task_success"]), task_reward, features,
+               time.process_time() - cpu)
+    env.close()
+    return row
+
+
+def summary(rows: list[dict[str, Any]], total: int = 64) -> dict[str, Any]:
+    """Means ± s.e.m. over the episodes, and the delivered share of the water."""
+    def mean_sem(key: str) -> list[float]:
+        x = np.array([r[key] for r in rows], dtype=float)
+        return [round(float(x.mean()), 3), round(float(x.std(ddof=1) / np.sqrt(len(x))), 3) if len(x) > 1 else None]
+    keys = [k for k in rows[0] if k not in ("seed", "gender", "success")]
+    out = {k: mean_sem(k) for k in keys}
+    out["delivered_share"] = [round(v / total, 3) if v is not None else None for v in out["delivered"]]
+    out["successes"] = f"{sum(r['success'] for r in rows)} of {len(rows)}"
+    return {"summary": True, **out}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sim", choices=["ours", "reference"], required=True)
+    parser.add_argument("--variant", choices=sorted(VARIANTS), default="faithful", help="ours only")
+    parser.add_argument("--robot", default="sawyer")
+    parser.add_argument("--seeds", type=int, default=6)
+    parser.add_argument("--first-seed", type=int, default=0)
+    args = parser.parse_args()
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    if args.sim == "ours":
+        env = VARIANTS[args.variant](robot=args.robot, impairment="none", terminate_on_success=False)
+        run: Callable[[int], dict[str, Any]] = lambda seed: ours_episode(env, seed)  # noqa: E731
+    else:
+        run = lambda seed: reference_episode(args.robot, seed)  # noqa: E731
+    rows = []
+    for seed in seeds:
+        rows.append(run(seed))
+        print(json.dumps({"sim": args.sim, "variant": args.variant if args.sim == "ours" else "AG 1.0", **rows[-1]}),
+              flush=True)
+    print(json.dumps(summary(rows)), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -32,8 +32,6 @@ from humanaware_envs.tasks.base import ACTION_SCALE, AssistiveEnv
 from humanaware_envs.tasks.delivery import DrinkingEnv
 from humanaware_envs.world import FRAME_SKIP
 
-from env_speed import PhysicsClock  # benchmarks/ is on the path when run as a script
-
 REFERENCE_JOINT_SPEED = 4 * 5 * 0.005 * ACTION_SCALE  # sub-steps × frames × gain × 0.25: radians per step at |a| 1
 BEFORE_CUP_REACH = 0.06  # the former grip: the cup's axis this far ahead of the end effector
 
@@ -62,7 +60,9 @@ VARIANTS: dict[str, type[DrinkingEnv]] = {"faithful": DrinkingEnv, "before": Dri
 
 
 def ours_episode(env: DrinkingEnv, seed: int) -> dict[str, Any]:
-    """One lip-pour episode of ours: its statistics and env CPU seconds."""
+    """One lip-pour episode of ours: its statistics, env CPU seconds and CPU ms per stepSimulation."""
+    from env_speed import PhysicsClock  # benchmarks/ is on the path; it needs SB3, absent from the reference's venv
+
     cpu = time.process_time()
     env.reset(seed=seed)
     drinker = ScriptedDrinker(env)

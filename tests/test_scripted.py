@@ -36,18 +36,20 @@ def _scripted_trace(env, seed: int) -> np.ndarray:
 
 def test_drinking_pour_is_seeded_deterministic():
     """The scripted pour (water leaving the cup: mouth, spills) repeats exactly on a used env."""
-    fresh = gym.make("humanaware/DrinkingJaco-v0", impairment="none", terminate_on_success=False)
-    used = gym.make("humanaware/DrinkingJaco-v0", impairment="none", terminate_on_success=False)
+    # Sawyer: the lip pour delivers there (on DrinkingJaco it mostly does not reach the mouth, see
+    # docs/environments.md); seed 2 delivers most of the water and spills some
+    fresh = gym.make("humanaware/DrinkingSawyer-v0", impairment="none", terminate_on_success=False)
+    used = gym.make("humanaware/DrinkingSawyer-v0", impairment="none", terminate_on_success=False)
     used.reset(seed=5)
     for _ in range(20):  # some history: water moving in the cup
         used.step(used.action_space.sample())
-    a, b = _scripted_trace(fresh, 1), _scripted_trace(used, 1)
+    a, b = _scripted_trace(fresh, 2), _scripted_trace(used, 2)
     particles = used.unwrapped.particles
     spilled = particles.count - particles.in_mouth - particles.live.sum()
     fresh.close()
     used.close()
     np.testing.assert_array_equal(a, b)
-    assert a[-1, -1] > 0 and spilled > 0, "seed 1 should put water in the mouth and spill some"
+    assert a[-1, -1] > 0 and spilled > 0, "seed 2 should put water in the mouth and spill some"
 
 
 def test_scripted_wiper_clears_targets():

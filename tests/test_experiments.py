@@ -20,7 +20,7 @@ from humanaware_envs.placement import pool_digest, starts_digest
 from humanaware_envs.registration import ENV_IDS
 
 from sb3_humanaware import HumanAwarePPO, __version__
-from sb3_humanaware.experiments import cli, plots, zoo
+from sb3_humanaware.experiments import cli, plots, tables, zoo
 from sb3_humanaware.experiments.checkpoints import saved_steps
 from sb3_humanaware.experiments.configs import (
     ALGORITHMS,
@@ -43,7 +43,6 @@ from sb3_humanaware.experiments.runs import (
     training_episodes,
 )
 from sb3_humanaware.experiments.sweep import grid
-from sb3_humanaware.experiments import tables
 from sb3_humanaware.experiments.tables import make_table
 
 ENV = "humanaware/FeedingSawyer-v0"
@@ -463,3 +462,13 @@ def test_a_run_is_not_resumed_with_settings_other_than_those_it_started_with(tmp
     config.write_text(yaml.safe_dump(started, sort_keys=False))
     train_run(spec, tmp_path, save_freq=200, progress=False)
     assert saved_steps(final_model(folder)) == 400
+
+
+def test_zoo_refuses_python_module_configs_and_enjoys_without_a_display(monkeypatch):
+    for algo in ("humanaware_ppo", "a2c"):  # ours and rl_zoo3's own: a module config would run its code
+        with pytest.raises(SystemExit, match="only YAML files"):
+            zoo.prepare_arguments("train", ["--algo", algo, "--env", ENV, "-conf", "mymodule"])
+    monkeypatch.delenv("DISPLAY", raising=False)
+    assert "--no-render" in zoo.prepare_arguments("enjoy", ["--algo", "ppo", "--env", ENV])
+    monkeypatch.setenv("DISPLAY", ":0")
+    assert "--no-render" not in zoo.prepare_arguments("enjoy", ["--algo", "ppo", "--env", ENV])

@@ -16,6 +16,7 @@ Data flow per step::
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 import warnings
 from typing import Any, Mapping, Sequence, SupportsFloat
@@ -37,13 +38,21 @@ _HUMAN_RNG_STREAM = 1  # an episode's human noise comes from SeedSequence([episo
 _EPISODE_SEED_STREAM = 2  # the seeds of later episodes come from SeedSequence([seed, 2])
 
 
+#: Set (to any value) by the training entry points, which always close their workers: there env workers ignore
+#: SIGTERM as well, for the training process to checkpoint first. Elsewhere SIGTERM still ends a worker, as
+#: multiprocessing's exit does with workers a script left open.
+WORKERS_OUTLIVE_SIGTERM = "SB3_HUMANAWARE_WORKERS_OUTLIVE_SIGTERM"
+
+
 def leave_interrupts_to_the_parent() -> None:
-    """In an env worker (a multiprocessing child, e.g. of SubprocVecEnv), ignore SIGINT and SIGTERM: a terminal's
-    Ctrl-C or a scheduler's SIGTERM reaches the whole process group, and the training process, which checkpoints
-    and then closes its workers, must find them alive. A worker still ends when its parent closes the pipe."""
+    """In an env worker (a multiprocessing child, e.g. of SubprocVecEnv), ignore SIGINT (and SIGTERM under the
+    training entry points, :data:`WORKERS_OUTLIVE_SIGTERM`): a terminal's Ctrl-C or a scheduler's SIGTERM reaches the
+    whole process group, and the training process, which checkpoints and then closes its workers, must find them
+    alive. A worker still ends when its parent closes the pipe."""
     if multiprocessing.parent_process() is not None:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if os.environ.get(WORKERS_OUTLIVE_SIGTERM):
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def person_rng(episode_seed: int) -> np.random.Generator:

@@ -47,6 +47,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_humanaware.common.co_training import HumanCoTraining
 from sb3_humanaware.common.files import save_atomically
+from sb3_humanaware.common.human_in_the_loop import WORKERS_OUTLIVE_SIGTERM
 from sb3_humanaware.common.normalization import STATISTICS, RobotVecNormalize
 from sb3_humanaware.experiments.checkpoints import RunCheckpoint, TrainingInterrupted
 from sb3_humanaware.experiments.configs import (
@@ -182,10 +183,16 @@ def prepare_arguments(command: str, arguments: list[str]) -> list[str]:
         arguments += ["--gym-packages", "humanaware_envs"]
     if not {"-f", "--log-folder"} & set(arguments):
         arguments += ["-f", LOG_FOLDER]
+    if command == "enjoy" and "--no-render" not in arguments and not os.environ.get("DISPLAY"):
+        arguments.append("--no-render")  # no screen to render to: rl_zoo3 would wait on a window that never opens
     if command == "train" and not {"-h", "--help"} & set(arguments):
         known, _ = _train_parser().parse_known_args(arguments)
         if known.algo is None or known.env is None:
             raise SystemExit("train needs --algo and --env (see: python -m sb3_humanaware.experiments.zoo train --help)")
+        if known.conf_file is not None and known.conf_file not in PRESETS \
+                and not str(known.conf_file).endswith((".yml", ".yaml")):
+            raise SystemExit(f"--conf-file {known.conf_file!r}: only YAML files (.yml, .yaml) or a packaged preset "
+                             f"({', '.join(PRESETS)}) are read here; rl_zoo3's Python-module configs would run their code")
         if known.algo not in ZOO_ALGORITHMS:
             return arguments  # one of rl_zoo3's own algorithms: its own file and checks
         check_env_id(known.env)
@@ -237,6 +244,7 @@ def run(argv: list[str]) -> None:
         print(HELP)
         return
     command, arguments = argv[0], prepare_arguments(argv[0], argv[1:])
+    os.environ[WORKERS_OUTLIVE_SIGTERM] = "1"  # learn() below closes its workers, however it ends
     register_algorithms()
     rl_zoo3.train.ExperimentManager = ResumingExperimentManager
     rl_zoo3.train.StoreDict = LiteralDict

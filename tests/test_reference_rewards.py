@@ -12,7 +12,6 @@ import math
 import numpy as np
 import pybullet as p
 import pytest
-
 import reference_cases as cases
 from humanaware_envs.bodies.human import arm_surface_targets
 from humanaware_envs.preferences import PREFERENCE_SETTINGS, preference_features
@@ -68,10 +67,16 @@ def test_cup_tilt_term_is_the_references(name):
     assert DrinkingEnv.tilt_weight * ours == pytest.approx(0.1 * REFERENCE["tilt"][name], abs=1e-7)
 
 
+def _matched(env_class):
+    """A task as the reference probe starts it: no impairment, male, seed 0, every episode 200 steps."""
+    env = env_class(impairment="none", gender="male", terminate_on_success=False)
+    env.reset(seed=0)
+    return env
+
+
 @pytest.fixture(scope="module")
 def drinking():
-    env = DrinkingEnv(impairment="none", gender="male", terminate_on_success=False)
-    env.reset(seed=0)
+    env = _matched(DrinkingEnv)
     yield env
     env.close()
 
@@ -87,8 +92,7 @@ def test_the_cup_is_held_as_the_reference_holds_it(drinking):
 
 @pytest.fixture(scope="module")
 def feeding():
-    env = FeedingEnv(impairment="none", gender="male", terminate_on_success=False)
-    env.reset(seed=0)
+    env = _matched(FeedingEnv)
     yield env
     env.close()
 

@@ -9,8 +9,8 @@ import pytest
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware.common.oracle import PreferenceOracle
-from sb3_humanaware.humanaware_ppo.utility.evidence import synthetic_demonstrations
 from sb3_humanaware.humanaware_ppo.settings import UtilitySettings
+from sb3_humanaware.humanaware_ppo.utility.evidence import synthetic_demonstrations
 from sb3_humanaware.humanaware_ppo.utility.posterior import PreferencePosterior
 from sb3_humanaware.humanaware_ppo.utility.queries import ask_queries, query_information
 from sb3_humanaware.humanaware_ppo.utility.sampler import log_likelihood, merge_samples

@@ -1,7 +1,7 @@
 """The person's policies: co-trained (an SB3 PPO learner), frozen (a saved policy), scripted, still.
 
 A :class:`HumanPolicy` maps the person's own observation (``obs["human"]`` of the two-agent env)
-to an action. :class:`~sb3_humanaware.common.human_in_the_loop.BatchedHuman` runs it once per vector step for all envs
+to an action. :class:`~sb3_humanaware.common.vec_env.BatchedHuman` runs it once per vector step for all envs
 of a VecEnv, in the main process (:meth:`HumanPolicy.act_batch`); :class:`~sb3_humanaware.common.human_in_the_loop.HumanInTheLoop`
 can also run it inside one env's step (a batch of one). Choose one by name with :func:`make_human`:
 

@@ -5,6 +5,7 @@ See: sb3-humanaware <command> --help
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from functools import partial
 from pathlib import Path
@@ -87,7 +88,16 @@ def _run(args: argparse.Namespace) -> None:
             print(f"preference estimate: none; {missing}")
 
 
+def _check_access(path: str | Path, write: bool = False) -> None:
+    """Refuse, before any work, a folder this process cannot read (or write): one line, not a traceback later."""
+    path = Path(path)
+    mode = os.R_OK | os.X_OK | (os.W_OK if write else 0)
+    if path.exists() and not os.access(path, mode):
+        raise PermissionError(13, f"cannot {'read and write' if write else 'read'} it", str(path))
+
+
 def _eval(args: argparse.Namespace) -> None:
+    _check_access(args.run, write=True)  # the evaluation is written beside the run, after all its episodes
     own = args.replace or not (Path(args.run) / "eval.json").is_file()  # the first evaluation is the run's own
     name = "eval" if own else evaluation_name(args.human, args.episodes, args.seed, args.deterministic)
     record = evaluate_run(args.run, episodes=args.episodes, human=args.human, seed=args.seed,
@@ -106,6 +116,7 @@ def _eval(args: argparse.Namespace) -> None:
 def _table(args: argparse.Namespace) -> None:
     from sb3_humanaware.experiments.tables import collect, make_table
 
+    _check_access(args.runs)
     text = make_table(args.table, collect(args.runs), strict=args.strict)
     print(text)
     if args.out:
@@ -115,6 +126,7 @@ def _table(args: argparse.Namespace) -> None:
 def _plot(args: argparse.Namespace) -> None:
     from sb3_humanaware.experiments import plots
 
+    _check_access(args.weights or args.runs)
     if args.weights:
         print(plots.weight_trajectory(args.weights, args.out))
     else:
@@ -224,8 +236,8 @@ def main(argv: list[str] | None = None) -> None:
     except (ConfigError, FileNotFoundError, ValueError, RunInUse) as error:
         sys.exit(f"sb3-humanaware {args.command}: {error}")
     except PermissionError as error:
-        sys.exit(f"sb3-humanaware {args.command}: no permission to {'write' if error.errno == 13 else 'use'} "
-                 f"{error.filename}: {error.strerror}")
+        sys.exit(f"sb3-humanaware {args.command}: no permission to use {error.filename} ({error.strerror}); "
+                 "give this user access to it, or choose another folder")
     except TrainingInterrupted as interrupted:
         print(f"sb3-humanaware {args.command}: {interrupted}", file=sys.stderr)
         sys.exit(128 + interrupted.signum)

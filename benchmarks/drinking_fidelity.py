@@ -23,7 +23,6 @@ from typing import Any, Callable
 
 import numpy as np
 import pybullet as p
-
 from humanaware_envs.bodies import tools
 from humanaware_envs.preferences import PREFERENCE_FEATURES
 from humanaware_envs.registration import EPISODE_STEPS

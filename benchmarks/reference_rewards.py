@@ -13,11 +13,9 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 import reference_sim  # benchmarks/ is on the path when run as a script
 
 sys.path.insert(0, str(reference_sim.REPO / "tests"))

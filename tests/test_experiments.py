@@ -472,3 +472,11 @@ def test_zoo_refuses_python_module_configs_and_enjoys_without_a_display(monkeypa
     assert "--no-render" in zoo.prepare_arguments("enjoy", ["--algo", "ppo", "--env", ENV])
     monkeypatch.setenv("DISPLAY", ":0")
     assert "--no-render" not in zoo.prepare_arguments("enjoy", ["--algo", "ppo", "--env", ENV])
+
+
+def test_a_folder_this_user_cannot_use_is_refused_in_one_line_before_any_work(tmp_path, monkeypatch):
+    monkeypatch.setattr(os, "access", lambda path, mode: False)  # (the tests may run as root, whom modes do not stop)
+    for argv in (["table", "--table", "1", "--runs", str(tmp_path)], ["plot", "--runs", str(tmp_path), "--out", "x.png"],
+                 ["eval", str(tmp_path)]):
+        with pytest.raises(SystemExit, match=f"no permission to use {tmp_path} .*give this user access"):
+            cli.main(argv)

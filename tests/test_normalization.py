@@ -128,3 +128,16 @@ def test_humanaware_ppo_normalises_the_robot_observation_only():
     history = slice(layout.robot.stop, layout.step.start)
     np.testing.assert_array_equal(scaled[history], raw[history])
     assert not np.allclose(scaled[layout.robot], raw[layout.robot])
+
+
+def test_statistics_saved_by_0_8_0_get_one_line_naming_the_version(tmp_path):
+    from sb3_humanaware.common.files import SavedByEarlierVersion
+
+    path = tmp_path / "vecnormalize.pkl"
+    path.write_bytes(b"csb3_humanaware.normalization\nRobotVecNormalize\n.")  # the class's 0.8.0 module path
+    with pytest.raises(SavedByEarlierVersion, match=r"saved by sb3-humanaware 0.8.0 or earlier "
+                                                    r"\(sb3_humanaware.normalization moved in 0.9.0\)"):
+        load_statistics(path)
+    path.write_bytes(b"\x80\x04\x95")  # cut short
+    with pytest.raises(ValueError, match="not readable VecNormalize statistics"):
+        load_statistics(path)

@@ -54,6 +54,10 @@ def save_atomically(save: Callable[[Path], object], path: str | Path, suffix: st
     return path
 
 
+class SavedByEarlierVersion(ValueError):
+    """A file that pickled classes of sb3-humanaware 0.8.0 or earlier, whose modules have moved."""
+
+
 @contextmanager
 def saved_by_this_version(path: str | Path) -> Iterator[None]:
     """Turn the import error of a file that pickled a class of sb3-humanaware 0.8.0 or earlier (whose modules moved in
@@ -63,5 +67,5 @@ def saved_by_this_version(path: str | Path) -> Iterator[None]:
     except ModuleNotFoundError as error:
         if not (error.name or "").startswith("sb3_humanaware."):
             raise
-        raise ValueError(f"{path} was saved by sb3-humanaware 0.8.0 or earlier ({error.name} moved in 0.9.0): use it "
+        raise SavedByEarlierVersion(f"{path} was saved by sb3-humanaware 0.8.0 or earlier ({error.name} moved in 0.9.0): use it "
                          "with `pip install sb3-humanaware==0.8.0`, or train it again") from None

@@ -35,7 +35,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import ConstantSchedule
 
-from sb3_humanaware.common.files import saved_by_this_version
+from sb3_humanaware.common.files import SavedByEarlierVersion, saved_by_this_version
 from sb3_humanaware.common.layout import task_joints
 
 #: The human learner's network (the authors' code): separate 64-64 tanh actor and critic, log-std starting at
@@ -273,7 +273,7 @@ class FrozenHuman(PolicyHuman):
         try:
             with saved_by_this_version(path):
                 model = PPO.load(path, device="cpu")
-        except ValueError:
+        except SavedByEarlierVersion:
             raise
         except Exception as error:  # SB3 raises many types for a bad zip
             raise ValueError(f"could not load a PPO human policy from {path}: {error}") from error

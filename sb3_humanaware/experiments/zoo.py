@@ -35,6 +35,8 @@ import os
 import re
 import sys
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import rl_zoo3
@@ -244,18 +246,33 @@ def run(argv: list[str]) -> None:
         print(HELP)
         return
     command, arguments = argv[0], prepare_arguments(argv[0], argv[1:])
-    os.environ[WORKERS_OUTLIVE_SIGTERM] = "1"  # learn() below closes its workers, however it ends
     register_algorithms()
     rl_zoo3.train.ExperimentManager = ResumingExperimentManager
     rl_zoo3.train.StoreDict = LiteralDict
     _ignore_in_workers(MONITOR_ORDER_WARNING)  # the zoo's order, see above
     sys.argv = [f"sb3_humanaware.experiments.zoo {command}", *arguments]
-    if command == "train":
-        rl_zoo3.train.train()
-    else:
-        enjoy = importlib.import_module("rl_zoo3.enjoy")  # imported late: it needs requests (the zoo extra)
-        enjoy.StoreDict = LiteralDict
-        enjoy.enjoy()
+    with _workers_outlive_sigterm():
+        if command == "train":
+            rl_zoo3.train.train()
+        else:
+            enjoy = importlib.import_module("rl_zoo3.enjoy")  # imported late: it needs requests (the zoo extra)
+            enjoy.StoreDict = LiteralDict
+            enjoy.enjoy()
+
+
+@contextmanager
+def _workers_outlive_sigterm() -> Iterator[None]:
+    """For the workers started inside the block (which the zoo closes, however it ends), set
+    :data:`~sb3_humanaware.common.human_in_the_loop.WORKERS_OUTLIVE_SIGTERM`; restore it after."""
+    previous = os.environ.get(WORKERS_OUTLIVE_SIGTERM)
+    os.environ[WORKERS_OUTLIVE_SIGTERM] = "1"
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop(WORKERS_OUTLIVE_SIGTERM, None)
+        else:
+            os.environ[WORKERS_OUTLIVE_SIGTERM] = previous
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -62,7 +62,6 @@ class UtilityUpdate:
         self.queries_asked = 0
         self.recent_successes: deque[float] = deque(maxlen=settings.success_gate_episodes)
         self.pending: list[np.ndarray] = []
-        self.gate = 0.0
         self.counterfactual_env: gym.Env | None = None
 
     # ----------------------------------------------------------------- a learn() call
@@ -183,9 +182,9 @@ class UtilityUpdate:
         """Send the shaping weights and the success gate to the training envs, and log the estimate."""
         settings = self.settings
         shaping = self.posterior.shaping(settings.preference_scale, settings.preference_max_spread)
-        self.gate = float(np.mean(self.recent_successes)) if self.recent_successes else 0.0
-        self.env.env_method("set_preference_estimate", shaping.weights, self.gate)
-        logger.record("utility/gate", self.gate)
+        gate = float(np.mean(self.recent_successes)) if self.recent_successes else 0.0
+        self.env.env_method("set_preference_estimate", shaping.weights, gate)
+        logger.record("utility/gate", gate)
         logger.record("utility/confidence", shaping.confidence)
         logger.record("utility/term_spread", shaping.spread_ratio)
         logger.record("utility/spread_capped", float(settings.preference_max_spread is not None

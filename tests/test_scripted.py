@@ -33,22 +33,41 @@ def _scripted_trace(env, seed: int) -> np.ndarray:
     return np.array(rows)
 
 
-def test_drinking_pour_is_seeded_deterministic():
-    """The scripted pour (water leaving the cup: mouth, spills) repeats exactly on a used env."""
-    # Sawyer: the lip pour delivers there (on DrinkingJaco it mostly does not reach the mouth, see
-    # docs/environments.md); seed 2 delivers most of the water and spills some
-    fresh = gym.make("humanaware/DrinkingSawyer-v0", impairment="none", terminate_on_success=False)
-    used = gym.make("humanaware/DrinkingSawyer-v0", impairment="none", terminate_on_success=False)
-    used.reset(seed=5)
-    for _ in range(20):  # some history: water moving in the cup
-        used.step(used.action_space.sample())
-    a, b = _scripted_trace(fresh, 2), _scripted_trace(used, 2)
-    particles = used.unwrapped.particles
-    spilled = particles.count - particles.in_mouth - particles.live.sum()
-    fresh.close()
-    used.close()
+def _pour(history: int | None) -> tuple[np.ndarray, int, int]:
+    """Sawyer's scripted pour of seed 2 on an env that first ran 20 steps of seeded random actions (or none).
+
+    Returns the trace, the particles that reached the mouth and those spilled. Sawyer: the lip pour delivers
+    there (on DrinkingJaco it mostly does not reach the mouth, see docs/environments.md).
+    """
+    env = gym.make("humanaware/DrinkingSawyer-v0", impairment="none", terminate_on_success=False)
+    if history is not None:
+        env.reset(seed=5)
+        env.action_space.seed(history)
+        for _ in range(20):  # some history: water moving in the cup
+            env.step(env.action_space.sample())
+    trace = _scripted_trace(env, 2)
+    particles = env.unwrapped.particles
+    in_mouth, spilled = particles.in_mouth, int(particles.count - particles.in_mouth - particles.live.sum())
+    env.close()
+    return trace, in_mouth, spilled
+
+
+def test_drinking_pour_is_seeded_and_its_outcome_history_free():
+    """The scripted pour repeats exactly after the same history; after another, its outcome is the same.
+
+    Exactly equal only for the same history: PyBullet's broadphase drops stale contact pairs a tenth per pass
+    from a rotating index that no API resets, so the contact order (and the pour's last bits) can depend on
+    earlier episodes (docs/environments.md). History 3 is one that changes the contact order.
+    """
+    fresh, fresh_mouth, fresh_spilled = _pour(None)
+    a, a_mouth, a_spilled = _pour(3)
+    b, b_mouth, b_spilled = _pour(3)
     np.testing.assert_array_equal(a, b)
-    assert a[-1, -1] > 0 and spilled > 0, "seed 2 should put water in the mouth and spill some"
+    assert (a_mouth, a_spilled) == (b_mouth, b_spilled)
+    # seed 2 puts most of the water in the mouth and spills some, whatever came before
+    assert (a_mouth, a_spilled) == (fresh_mouth, fresh_spilled) and fresh_mouth > 0 and fresh_spilled > 0
+    np.testing.assert_allclose(a[:, -2].sum(), fresh[:, -2].sum(), atol=0.05)  # the person's return
+    np.testing.assert_allclose(a[:, -1], fresh[:, -1], atol=0.02)  # the task's progress, step by step
 
 
 def test_scripted_wiper_clears_targets():

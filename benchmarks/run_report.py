@@ -13,21 +13,9 @@ import json
 import sys
 from pathlib import Path
 
-from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
 from sb3_humanaware.experiments.evaluation import COLUMNS, format_cell, markdown_table
+from sb3_humanaware.experiments.results import training_wall_hours
 from sb3_humanaware.experiments.runs import read_spec, recent_training, trained_steps
-
-
-def training_wall_hours(folder: Path) -> float:
-    """Hours from the first to the last TensorBoard event of each of the run's starts, summed."""
-    seconds = 0.0
-    for events in sorted({path.parent for path in folder.glob("tb/**/events.out.tfevents.*")}):
-        accumulator = EventAccumulator(str(events), size_guidance={"scalars": 0}).Reload()
-        times = [event.wall_time for tag in accumulator.Tags()["scalars"] for event in accumulator.Scalars(tag)]
-        if times:
-            seconds += max(times) - min(times)
-    return seconds / 3600
 
 
 def label(folder: Path) -> str:

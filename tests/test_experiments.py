@@ -280,6 +280,30 @@ def test_cli_train_resume_eval_table_plot_video(tmp_path, capsys):
         cli.main(["video", str(ours), "--out", str(tmp_path / "episode.avi")])
     with pytest.raises(SystemExit, match="other arguments"):
         cli.main(["train", "--algo", "ppo", "--timesteps", "999", "--runs", runs, "--params", *TINY])
+    # each start's cost is recorded; collected runs carry what the report needs, and the report reads only them
+    starts = json.loads((folder / "compute.json").read_text())
+    assert [(s["steps_from"], s["steps_to"]) for s in starts] == [(0, 400), (200, 600)]  # resumed at its checkpoint
+    assert all(s["wall_s"] > 0 and s["cpu_s"] > 0 for s in starts)
+    cli.main(["eval", str(ours), "--episodes", "1", "--replace"])
+    kept = tmp_path / "results"
+    cli.main(["results", "collect", str(folder), str(ours), "--study", "s", "--into", str(kept)])
+    copy = kept / "s" / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0"
+    assert {"run.json", "config.yml", "environment.json", "compute.json", "eval.json", "eval_episodes.csv",
+            "training.csv", "summary.json"} <= {p.name for p in copy.iterdir()}
+    summary = json.loads((copy / "summary.json").read_text())
+    assert summary["steps"] == 600 and summary["starts"] == 2 and summary["cpu_hours"] > 0 and not summary["estimate"]
+    estimate = json.loads((kept / "s" / "humanaware_ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0" /
+                           "summary.json").read_text())["estimate"]
+    assert -1 <= estimate["cos_true"] <= 1 and estimate["scale_true"] > 0 and estimate["queries"] >= 0
+    curve = (copy / "training.csv").read_text().splitlines()
+    assert curve[0].startswith("steps,episodes,human_reward") and curve[-1].startswith("20000,")
+    cli.main(["results", "report", str(kept), "--out", str(tmp_path / "RESULTS.md")])
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "| FeedingSawyer-v0 | setting1 | 1 / 0 |" in text  # a PPO seed, no oracle yet: no headroom
+    assert "| FeedingSawyer-v0 | setting1 | humanaware_ppo | 1 |" in text and "| ppo | 1 | 600 |" in text
+    (copy / "run.json").write_text(json.dumps({**spec, "timesteps": 999}))  # another run was collected there
+    with pytest.raises(SystemExit, match="holds another run"):
+        cli.main(["results", "collect", str(folder), "--study", "s", "--into", str(kept)])
 
 
 def test_training_episodes_drop_what_an_interrupted_start_trained_after_its_checkpoint(tmp_path):

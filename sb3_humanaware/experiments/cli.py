@@ -1,4 +1,4 @@
-"""sb3-humanaware: train, run (train + eval + plots), eval, table, plot, video and sweep.
+"""sb3-humanaware: train, run (train + eval + plots), eval, table, plot, video, sweep and results.
 
 See: sb3-humanaware <command> --help
 """
@@ -153,6 +153,22 @@ def _sweep(args: argparse.Namespace) -> None:
         print(f"{result['folder']}: success {success:.2f}, human reward {reward:.1f}")
 
 
+def _results(args: argparse.Namespace) -> None:
+    from sb3_humanaware.experiments import results
+
+    if args.action == "collect":
+        _check_access(args.into, write=True)
+        for run in args.runs:
+            _check_access(run)
+            print(f"collected: {results.collect(run, args.into, args.study)}")
+        return
+    _check_access(args.results)
+    text = results.report(args.results, evaluation=args.evaluation, common=args.common)
+    print(text)
+    if args.out:
+        write_atomically(args.out, text)
+
+
 def parser() -> argparse.ArgumentParser:
     main = argparse.ArgumentParser(prog="sb3-humanaware", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -226,6 +242,22 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--address", help="an existing Ray cluster (default: start a local Ray for this call)")
     sweep.add_argument("--num-cpus", type=int, help="CPUs of the local Ray (default: all)")
     sweep.set_defaults(handler=_sweep)
+
+    results = command("results", help="keep a study's evaluated runs small under results/, and report on them")
+    actions = results.add_subparsers(dest="action", required=True)
+    collect = actions.add_parser("collect", formatter_class=_HelpFormatter,
+                                 help="copy runs' configs, evaluations, curve and summary into results/<study>/")
+    collect.add_argument("runs", nargs="+", help="evaluated run folders")
+    collect.add_argument("--study", required=True, help="the study's folder name under --into")
+    collect.add_argument("--into", default="results", help="the results root")
+    report = actions.add_parser("report", formatter_class=_HelpFormatter,
+                                help="headroom, arms, estimates and compute from collected runs, as Markdown")
+    report.add_argument("results", nargs="?", default="results", help="a results root or one study's folder")
+    report.add_argument("--evaluation", default="eval", help="the primary evaluation's file stem")
+    report.add_argument("--common", help="a second evaluation's file stem, with one common person "
+                        "(e.g. eval-scripted-200ep-seed2000)")
+    report.add_argument("--out", help="write the Markdown here")
+    results.set_defaults(handler=_results)
     return main
 
 

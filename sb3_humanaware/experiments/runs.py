@@ -12,6 +12,7 @@ Layout (``runs/`` by default)::
         tb/             TensorBoard logs
         eval.json       the run's own evaluation (``run``, ``eval --replace``; ``table`` reads it)
         eval-<tag>.json other evaluations (``eval``), beside it
+        compute.json    each start's wall and CPU seconds and the steps it began and ended at
 
 ``name`` is the method's label in tables and plots (default: the algorithm key; e.g.
 ``humanaware_ppo-no_utility`` for an ablation). A run is finished when its final model holds the budget's
@@ -27,14 +28,16 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import re
 import shutil
 import time
 import warnings
 import zipfile
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import gymnasium as gym
 import numpy as np
@@ -71,6 +74,7 @@ from sb3_humanaware.experiments.locks import run_lock
 from sb3_humanaware.maddpg.maddpg import MADDPG
 
 ENVIRONMENT_FILE = "environment.json"
+COMPUTE_FILE = "compute.json"
 
 
 @dataclass(frozen=True)
@@ -186,7 +190,8 @@ def _train_locked(spec: RunSpec, folder: Path, entry: dict[str, Any], save_freq:
         _point_human_callbacks(entry, folder / "human.zip", human if human is not None and human.is_file() else None)
     write_atomically(folder / "config.yml", yaml.safe_dump({spec.env: entry}, sort_keys=False))
     if spec.algo == "maddpg":
-        _train_maddpg(spec, folder, entry)
+        with _timed_start(folder):
+            _train_maddpg(spec, folder, entry)
         return folder
     arguments = ["--algo", spec.algo, "--env", spec.env, "--seed", str(spec.seed), "--conf-file", str(folder / "config.yml"),
                  "-f", str(folder / "zoo"), "-tb", str(folder / "tb"), "--save-freq", str(save_freq), "--eval-freq", "-1"]
@@ -195,8 +200,40 @@ def _train_locked(spec: RunSpec, folder: Path, entry: dict[str, Any], save_freq:
         steps = max(spec.timesteps - checkpoint[1], 1)  # (-n 0 would make the zoo train the file's n_timesteps)
         arguments += ["-i", str(checkpoint[0] / checkpoints.MODEL)]
     arguments += ["-n", str(steps)] + (["-P"] if progress else [])
-    zoo.run(["train", *arguments])
+    with _timed_start(folder):
+        zoo.run(["train", *arguments])
     return folder
+
+
+def _cpu_seconds() -> float:
+    """User + system CPU seconds of this process and of its children that have ended (the env workers)."""
+    times = os.times()
+    return times.user + times.system + times.children_user + times.children_system
+
+
+@contextmanager
+def _timed_start(folder: Path) -> Iterator[None]:
+    """Append this start's wall and CPU seconds and its first and last steps to ``compute.json`` when it ends, by
+    success, an error or an interrupt (a start killed outright leaves no record)."""
+    began, wall, cpu, steps = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), time.time(), _cpu_seconds(), \
+        trained_steps(folder)
+    try:
+        yield
+    finally:
+        try:
+            reached: int | None = trained_steps(folder)
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile):  # a save cut short; the next start clears it
+            reached = None
+        starts = compute_record(folder)
+        starts.append({"began": began, "wall_s": round(time.time() - wall, 1), "cpu_s": round(_cpu_seconds() - cpu, 1),
+                       "cores": os.cpu_count(), "steps_from": steps, "steps_to": reached})
+        write_atomically(folder / COMPUTE_FILE, json.dumps(starts, indent=2))
+
+
+def compute_record(folder: str | Path) -> list[dict[str, Any]]:
+    """The run's starts as :func:`train_run` recorded them (``compute.json``; empty for runs from before it)."""
+    path = Path(folder) / COMPUTE_FILE
+    return json.loads(path.read_text()) if path.is_file() else []
 
 
 def _clear_leftovers(folder: Path) -> None:

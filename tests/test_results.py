@@ -1,0 +1,53 @@
+"""The results report's arithmetic: seeds are the unit, differences use Welch's interval, headroom shares."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from sb3_humanaware.experiments import results
+
+
+def test_welch_interval_by_hand():
+    # means 2 and 6; variances of the means 1/3 and 4/3; Welch dof 50/17 -> 2 -> t 4.303
+    difference, half = results.welch([1.0, 2.0, 3.0], [4.0, 6.0, 8.0])
+    assert difference == 4.0 and half == pytest.approx(4.303 * math.sqrt(5 / 3))
+    assert math.isnan(results.welch([1.0], [2.0, 3.0])[1])
+
+
+def _record(folder, algo, seed, human_reward, name="", episodes=4, first_seed=2000):
+    run = {"algo": algo, "env": "humanaware/FeedingSawyer-v0", "setting": "setting1", "seed": seed,
+           "timesteps": 300000, "name": name, "params": {}, "config": None}
+    out = folder / (name or algo) / "humanaware-FeedingSawyer-v0" / "setting1" / f"seed{seed}"
+    out.mkdir(parents=True)
+    summary = {key: [value, value, value] for key, value in
+               {"human_reward": human_reward, "success": 1.0, "penalty_particle_hit": 0.0,
+                "penalty_force_nontarget": 0.0, "penalty_high_forces": -1.0, "penalty_velocity": -1.0,
+                "penalty_particle_velocity": -10.0, "task_reward": 140.0}.items()}
+    protocol = {"human": "co-trained", "episodes": episodes, "actions": "sampled", "terminate_on_success": True}
+    (out / "eval.json").write_text(json.dumps({"run": run, "protocol": protocol, "seed": first_seed,
+                                               "summary": summary, "episodes": []}))
+    (out / "summary.json").write_text(json.dumps({"steps": 300000, "wall_hours": 0.5, "cpu_hours": 0.5,
+                                                  "estimate": {"cos_true": 0.9} if algo == "humanaware_ppo" else {}}))
+
+
+def test_headroom_and_its_share_are_over_seeds(tmp_path):
+    for seed, (ppo, oracle, ours) in enumerate([(100.0, 120.0, 110.0), (102.0, 118.0, 112.0)]):
+        _record(tmp_path, "ppo", seed, ppo)
+        _record(tmp_path, "ppo_coopt", seed, oracle)
+        _record(tmp_path, "humanaware_ppo", seed, ours)
+    text = results.report(tmp_path)
+    # headroom 119 - 101 = 18 (Welch: dof 2, t 4.303, s.e. √2); ours 111 - 101 = 10, a share of 56 %
+    assert "| FeedingSawyer-v0 | setting1 | 2 / 2 | 101.0 ± 12.7 | 119.0 ± 12.7 | 18.0 ± 6.1 |" in text
+    assert "| FeedingSawyer-v0 | setting1 | humanaware_ppo | 2 | 111.0 ± 12.7 | 10.0 ± 6.1 | 56% |" in text
+    assert text.index("| ppo | 2 |") > 0 and "| humanaware_ppo | 0 | 0.900 |" in text
+
+
+def test_runs_evaluated_differently_are_not_reported_together(tmp_path):
+    _record(tmp_path, "ppo", 0, 100.0)
+    _record(tmp_path, "ppo_coopt", 0, 120.0, first_seed=1000)
+    with pytest.raises(ValueError, match="evaluated differently"):
+        results.report(tmp_path)
+    with pytest.raises(ValueError, match="no collected runs"):
+        results.report(tmp_path / "nothing")

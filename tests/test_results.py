@@ -1,12 +1,15 @@
 """The results report's arithmetic: seeds are the unit, differences use Welch's interval, headroom shares."""
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
+from pathlib import Path
 
 import pytest
 
 from sb3_humanaware.experiments import results
+from sb3_humanaware.experiments.runs import run_entry
 
 
 def test_welch_interval_by_hand():
@@ -51,3 +54,22 @@ def test_runs_evaluated_differently_are_not_reported_together(tmp_path):
         results.report(tmp_path)
     with pytest.raises(ValueError, match="no collected runs"):
         results.report(tmp_path / "nothing")
+
+
+def test_every_arm_of_the_fair_study_trains_the_same_ppo_with_only_its_own_change():
+    spec = importlib.util.spec_from_file_location("fair_study", Path(__file__).parents[1] / "benchmarks" / "fair_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    entries = {arm: run_entry(study.spec(arm, "setting2", 1)) for arm in study.ARMS}
+    ppo_family = [arm for arm in study.ARMS if arm not in study.OFF_POLICY]
+    for key in ("n_envs", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range",
+                "normalize", "n_timesteps", "env_kwargs"):  # (the policies: test_experiments.py)
+        assert len({json.dumps(entries[arm][key], sort_keys=True) for arm in ppo_family}) == 1, key
+    ours = entries["humanaware_ppo"]
+    for arm, change in (("humanaware_ppo-replay", {"utility_kwargs": {**ours["utility_kwargs"], "feedback": "replay"}}),
+                        ("queries_only", {"anticipation": False,
+                                          "utility_kwargs": {**ours["utility_kwargs"], "feedback": "queries"}}),
+                        ("humanaware_ppo-no_utility", {"utility": False}),
+                        ("humanaware_ppo-no_anticipation", {"anticipation": False})):
+        assert entries[arm] == {**ours, **change}, arm
+    assert entries["ppo"]["env_kwargs"] == {"preference": "setting2"} and entries["ppo"]["n_timesteps"] == study.BUDGET

@@ -153,21 +153,27 @@ def train_run(spec: RunSpec, runs: str | Path = "runs", save_freq: int = 20_000,
     Everything is checked before anything is written, so a refused start leaves nothing behind that would
     refuse the corrected one. Interrupted by SIGINT / SIGTERM, it raises
     :class:`~sb3_humanaware.experiments.checkpoints.TrainingInterrupted` after saving a checkpoint."""
+    if save_freq < 0:
+        raise ConfigError(f"save_freq must be >= 0 (0: checkpoints on interrupts only), got {save_freq}")
+    entry = run_entry(spec)
+    folder = spec.folder(runs)
+    with run_lock(folder):
+        return _train_locked(spec, folder, entry, save_freq, progress)
+
+
+def run_entry(spec: RunSpec) -> dict[str, Any]:
+    """The hyperparameter entry a run trains with: its config's, with its budget, setting and ``params``, validated."""
     if spec.algo not in ALGORITHMS:
         raise ConfigError(f"unknown algorithm {spec.algo!r}; valid: {sorted(ALGORITHMS)}")
     check_env_id(spec.env)
     if spec.timesteps < 1:
         raise ConfigError(f"timesteps must be >= 1, got {spec.timesteps}")
-    if save_freq < 0:
-        raise ConfigError(f"save_freq must be >= 0 (0: checkpoints on interrupts only), got {save_freq}")
     entry = load_entry(spec.algo, spec.env, spec.config)
     entry.update(n_timesteps=spec.timesteps, env_kwargs={**entry.get("env_kwargs", {}), "preference": spec.setting})
     entry = merge_params(entry, spec.params)
     validate_entry(spec.algo, entry, where="--params")
     check_env_kwargs(spec.env, entry.get("env_kwargs", {}))
-    folder = spec.folder(runs)
-    with run_lock(folder):
-        return _train_locked(spec, folder, entry, save_freq, progress)
+    return entry
 
 
 def _train_locked(spec: RunSpec, folder: Path, entry: dict[str, Any], save_freq: int, progress: bool) -> Path:

@@ -1,0 +1,104 @@
+"""The fair results study on FeedingSawyer (issue 30): its arms, and one command per run.
+
+``python benchmarks/fair_study.py plan`` prints every arm and its training parameters.
+``python benchmarks/fair_study.py run ARM --setting S --seed K`` trains the run (or resumes it from its latest
+checkpoint: the same command), evaluates it on the study's starts twice (its co-trained person: ``eval.json``;
+one common scripted person: ``eval-scripted-...``) and collects it into ``results/fair30/``.
+``python benchmarks/fair_study.py report`` writes ``docs/RESULTS.md`` from ``results/fair30/`` alone.
+
+Every arm has the shipped preset's PPO settings and budget, one env per run (``n_envs: 1, n_steps: 4000``: the
+same 4000-step rollouts as the preset's two workers, so that two runs share the two cores) and the same
+evaluation starts. Runs live in ``studies/fair30/`` while they train (``studies/README.md``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from humanaware_envs.preferences import PREFERENCE_SETTINGS
+
+from sb3_humanaware.common.files import write_atomically
+from sb3_humanaware.experiments import results
+from sb3_humanaware.experiments.runs import RunSpec, evaluate_run, evaluation_name, train_run
+
+ENV = "humanaware/FeedingSawyer-v0"
+BUDGET = 300_000
+RUNS = Path("studies/fair30")
+RESULTS = Path("results")
+STUDY = "fair30"
+EPISODES, FIRST_SEED = 200, 2000
+COMMON_PERSON = "scripted"
+ONE_ENV = {"n_envs": 1, "n_steps": 4000}
+#: label -> (algorithm, parameters beside ONE_ENV). Labels are the run's --name (the algorithm's key for the two
+#: baselines, so that their folders are the CLI's).
+ARMS: dict[str, tuple[str, dict[str, object]]] = {
+    "ppo": ("ppo", {}),  # misaligned: the task reward only
+    "ppo_coopt": ("ppo_coopt", {}),  # the oracle: the person's own reward (it reads the true weights)
+    "humanaware_ppo-replay": ("humanaware_ppo", {"utility_kwargs": {"feedback": "replay"}}),  # the paper's method
+    "humanaware_ppo": ("humanaware_ppo", {}),  # ours: demonstrations and 200 answers (feedback: both)
+    "queries_only": ("humanaware_ppo", {"anticipation": False, "utility_kwargs": {"feedback": "queries"}}),
+    "humanaware_ppo-no_utility": ("humanaware_ppo", {"utility": False}),  # Table 4
+    "humanaware_ppo-no_anticipation": ("humanaware_ppo", {"anticipation": False}),  # Table 4
+    "td3": ("td3", {}),  # Table 1's other rows, 2 seeds
+    "maddpg": ("maddpg", {}),
+}
+#: Arms whose own config has no n_envs / n_steps (off-policy): their parameters are the shipped ones.
+OFF_POLICY = {"td3", "maddpg"}
+
+
+def spec(arm: str, setting: str, seed: int) -> RunSpec:
+    """The run of one arm on one setting and seed."""
+    if arm not in ARMS:
+        raise SystemExit(f"unknown arm {arm!r}; the study's arms: {', '.join(ARMS)}")
+    algo, params = ARMS[arm]
+    return RunSpec(algo=algo, env=ENV, setting=setting, seed=seed, timesteps=BUDGET, name="" if arm == algo else arm,
+                   params={**(ONE_ENV if arm not in OFF_POLICY else {}), **params})
+
+
+def run(arm: str, setting: str, seed: int, progress: bool = False) -> Path:
+    """Train (or resume), evaluate with the co-trained and the common person, collect; return the results folder."""
+    folder = train_run(spec(arm, setting, seed), RUNS, progress=progress)
+    evaluate_run(folder, episodes=EPISODES, seed=FIRST_SEED, name="eval")
+    evaluate_run(folder, episodes=EPISODES, human=COMMON_PERSON, seed=FIRST_SEED,
+                 name=evaluation_name(COMMON_PERSON, EPISODES, FIRST_SEED, False))
+    return results.collect(folder, RESULTS, STUDY)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    commands.add_parser("plan", help="the arms and their parameters")
+    one = commands.add_parser("run", help="train, evaluate and collect one run")
+    one.add_argument("arm", choices=list(ARMS))
+    one.add_argument("--setting", required=True, choices=sorted(PREFERENCE_SETTINGS))
+    one.add_argument("--seed", type=int, required=True)
+    one.add_argument("--progress", action="store_true")
+    report = commands.add_parser("report", help="docs/RESULTS.md from results/fair30/")
+    report.add_argument("--out", default="docs/RESULTS.md")
+    args = parser.parse_args(argv)
+    if args.command == "plan":
+        for arm in ARMS:
+            one_spec = spec(arm, "setting1", 0)
+            print(f"{arm}: --algo {one_spec.algo} --params {json.dumps(one_spec.params)}")
+    elif args.command == "run":
+        print(f"collected: {run(args.arm, args.setting, args.seed, args.progress)}")
+    else:
+        common = evaluation_name(COMMON_PERSON, EPISODES, FIRST_SEED, False)
+        text = results.report(RESULTS / STUDY, common=common)
+        write_atomically(args.out, HEADER + text)
+        print(f"written: {args.out}")
+
+
+HEADER = """# Results: does serving the inferred preference pay? (FeedingSawyer)
+
+Generated by `python benchmarks/fair_study.py report` from the files under `results/fair30/` alone (each run's
+config, evaluations with every episode, training curve and summary); edit the study there, not here. The study's
+design, the arms and their commands are in `benchmarks/fair_study.py`; what is done and what is pending, in
+`studies/README.md`.
+
+"""
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -32,6 +32,7 @@ import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_humanaware.common.files import write_atomically
+from sb3_humanaware.experiments import tables
 from sb3_humanaware.experiments.evaluation import COLUMNS, markdown_table, mean_ci, t_quantile_95
 from sb3_humanaware.experiments.runs import (
     COMPUTE_FILE,
@@ -228,8 +229,9 @@ def compute_table(records: list[dict[str, Any]]) -> str:
 
 
 def report(results: str | Path, evaluation: str = "eval", common: str | None = None) -> str:
-    """Markdown from the collected runs below ``results``: headroom, arms, estimates, compute; ``common`` names a
-    second evaluation (with one common person) whose arms table follows the primary one."""
+    """Markdown from the collected runs below ``results``: headroom, arms, the paper's Tables 1 and 4 (from the
+    runs' ``eval.json``), estimates, compute; ``common`` names a second evaluation (with one common person) whose
+    arms table follows the primary one."""
     results = Path(results)
     records = _records(results, evaluation)
     if not records:
@@ -250,6 +252,11 @@ def report(results: str | Path, evaluation: str = "eval", common: str | None = N
         if others:
             parts += [f"### Arms with one common person (`{common}`: person `{others[0]['protocol']['human']}`)",
                       arms_table(others)]
+    for number in (1, 4):  # the paper's layouts, settings averaged (tables.py says how a cell is made)
+        try:
+            parts.append(tables.make_table(number, tables.collect(results)))
+        except ValueError as why:
+            parts.append(f"### Table {number}\n\nNot made: {why}.")
     parts += ["### The estimate at the end of training", estimate_table(records),
               "### Compute", compute_table(records)]
     return "\n\n".join(parts) + "\n"

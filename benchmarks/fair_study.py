@@ -4,6 +4,7 @@
 ``python benchmarks/fair_study.py run ARM --setting S --seed K`` trains the run (or resumes it from its latest
 checkpoint: the same command), evaluates it on the study's starts twice (its co-trained person: ``eval.json``;
 one common scripted person: ``eval-scripted-...``) and collects it into ``results/fair30/``.
+``python benchmarks/fair_study.py keep`` lists what to commit of the runs in progress (studies/README.md).
 ``python benchmarks/fair_study.py report`` writes ``docs/RESULTS.md`` from ``results/fair30/`` alone.
 
 Every arm has the shipped preset's PPO settings and budget, one env per run (``n_envs: 1, n_steps: 4000``: the
@@ -21,7 +22,14 @@ from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware.common.files import write_atomically
 from sb3_humanaware.experiments import results
-from sb3_humanaware.experiments.runs import RunSpec, evaluate_run, evaluation_name, train_run
+from sb3_humanaware.experiments.runs import (
+    RunSpec,
+    evaluate_run,
+    evaluation_name,
+    finished,
+    latest_checkpoint,
+    train_run,
+)
 
 ENV = "humanaware/FeedingSawyer-v0"
 BUDGET = 300_000
@@ -66,6 +74,20 @@ def run(arm: str, setting: str, seed: int, progress: bool = False) -> Path:
     return results.collect(folder, RESULTS, STUDY)
 
 
+def kept_paths(runs: Path = RUNS) -> list[Path]:
+    """What a session commits of each run under ``runs`` (studies/README.md): its files, TensorBoard, the zoo's
+    logs and final model, and, while it is unfinished, its latest checkpoint only."""
+    paths: list[Path] = []
+    for folder in sorted(path.parent for path in runs.glob("*/*/*/seed*/run.json")):
+        paths += [p for p in sorted(folder.iterdir()) if p.is_file() and p.name != "run.lock"]
+        paths += [folder / "tb"] if (folder / "tb").is_dir() else []
+        paths += [p for zoo_run in sorted(folder.glob("zoo/*/*")) for p in sorted(zoo_run.iterdir())
+                  if p.name != "checkpoints"]
+        latest = None if finished(folder) else latest_checkpoint(folder)
+        paths += [latest[0]] if latest is not None else []
+    return paths
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -75,6 +97,7 @@ def main(argv: list[str] | None = None) -> None:
     one.add_argument("--setting", required=True, choices=sorted(PREFERENCE_SETTINGS))
     one.add_argument("--seed", type=int, required=True)
     one.add_argument("--progress", action="store_true")
+    commands.add_parser("keep", help="the paths to commit of every run in studies/fair30/ (studies/README.md)")
     report = commands.add_parser("report", help="docs/RESULTS.md from results/fair30/")
     report.add_argument("--out", default="docs/RESULTS.md")
     args = parser.parse_args(argv)
@@ -82,6 +105,8 @@ def main(argv: list[str] | None = None) -> None:
         for arm in ARMS:
             one_spec = spec(arm, "setting1", 0)
             print(f"{arm}: --algo {one_spec.algo} --params {json.dumps(one_spec.params)}")
+    elif args.command == "keep":
+        print("\n".join(str(path) for path in kept_paths()))
     elif args.command == "run":
         print(f"collected: {run(args.arm, args.setting, args.seed, args.progress)}")
     else:

@@ -22,6 +22,7 @@ from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware.common.files import write_atomically
 from sb3_humanaware.experiments import results
+from sb3_humanaware.experiments.evaluation import markdown_table
 from sb3_humanaware.experiments.runs import (
     RunSpec,
     evaluate_run,
@@ -29,6 +30,7 @@ from sb3_humanaware.experiments.runs import (
     finished,
     latest_checkpoint,
     train_run,
+    trained_steps,
 )
 
 ENV = "humanaware/FeedingSawyer-v0"
@@ -112,8 +114,27 @@ def main(argv: list[str] | None = None) -> None:
     else:
         common = evaluation_name(COMMON_PERSON, EPISODES, FIRST_SEED, False)
         text = results.report(RESULTS / STUDY, common=common)
-        write_atomically(args.out, HEADER + text)
+        write_atomically(args.out, HEADER + progress() + "\n\n" + text)
         print(f"written: {args.out}")
+
+
+def progress() -> str:
+    """Per arm and setting: the seeds collected under results/fair30/ and those still training in studies/fair30/."""
+    rows = []
+    for arm in ARMS:
+        for setting in sorted(PREFERENCE_SETTINGS):
+            done = sorted(int(p.parent.name.removeprefix("seed")) for p in
+                          (RESULTS / STUDY).glob(f"{arm}/*/{setting}/seed*/summary.json"))
+            training = []
+            for run_json in sorted(RUNS.glob(f"{arm}/*/{setting}/seed*/run.json")):
+                seed = int(run_json.parent.name.removeprefix("seed"))
+                if seed not in done:
+                    steps = trained_steps(run_json.parent)
+                    training.append(f"{seed} ({steps // 1000}k)")
+            if done or training:
+                rows.append([arm, setting, ", ".join(map(str, done)) or "–", ", ".join(training) or "–"])
+    return "### Progress\n\n" + markdown_table(["arm", "setting", f"seeds done ({BUDGET // 1000}k steps, collected)",
+                                                  "seeds training (steps)"], rows)
 
 
 HEADER = """# Results: does serving the inferred preference pay? (FeedingSawyer)

@@ -12,13 +12,15 @@ episode sums of the five preference features) and a summary line (means ± s.e.m
 Variants of ours: ``faithful`` is today's DrinkingEnv (tapered cup, the reference's grip and tilt
 frame, the face that puts the mouth target just inside it); ``before`` is Drinking before that change
 (straight cup, cup 6 cm ahead of the end effector and spun 90°, default face, the tilt term in the
-wrong frame). The two simulators' seeds draw different starts: the comparison is of distributions.
+wrong frame); ``rigid_water`` is today's with ``water="rigid_when_settled"`` (water at rest in a near-upright
+cup held rigid in it). The two simulators' seeds draw different starts: the comparison is of distributions.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import time
+from functools import partial
 from typing import Any, Callable
 
 import numpy as np
@@ -55,7 +57,10 @@ class DrinkingBefore(DrinkingEnv):
         return -self.tilt_weight * abs(p.getEulerFromQuaternion(frame)[0] - np.pi / 2)
 
 
-VARIANTS: dict[str, type[DrinkingEnv]] = {"faithful": DrinkingEnv, "before": DrinkingBefore}
+VARIANTS: dict[str, Callable[..., DrinkingEnv]] = {
+    "faithful": DrinkingEnv, "before": DrinkingBefore,
+    "rigid_water": partial(DrinkingEnv, water="rigid_when_settled"),  # the faster water model (issue 32 item 4)
+}
 
 
 def ours_episode(env: DrinkingEnv, seed: int) -> dict[str, Any]:

@@ -113,6 +113,13 @@ LEVERS: dict[str, Lever] = {
         Version(),
         Version(setup=_single_substep),
     ),
+    "drinking_rigid_water": Lever(
+        "Drinking: water at rest in a near-upright cup held rigid in it (water='rigid_when_settled'), simulated "
+        "again once the cup tilts past 20 degrees",
+        ("humanaware/DrinkingSawyer-v0",),
+        Version(),
+        Version(kwargs={"water": "rigid_when_settled"}),
+    ),
 }
 
 

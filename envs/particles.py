@@ -3,6 +3,11 @@
 Two sets are tracked as in Assistive Gym: *live* particles can still reach the
 mouth or spill; *active* particles can still hit the person.  A particle that is
 neither is parked far away without gravity, so it costs the solver nothing.
+
+Live particles can also be *frozen* (:meth:`Particles.freeze`): held rigidly in a frame (Drinking's cup) while
+parked, so that water resting in a carried cup costs nothing, and put back where the frame has taken them,
+with its velocity, when :meth:`Particles.release` is called. Only Drinking's ``water="rigid_when_settled"``
+uses it; the default keeps every live particle simulated.
 """
 from __future__ import annotations
 
@@ -61,6 +66,7 @@ class Particles:
         self.live = np.zeros(self.count, dtype=bool)
         self.active = np.zeros(self.count, dtype=bool)
         self.in_mouth = 0
+        self._frozen: np.ndarray | None = None  # (count, 3): frozen particles' positions in the frame, else nan
 
     @staticmethod
     def _park_positions(indices: np.ndarray) -> np.ndarray:
@@ -75,12 +81,46 @@ class Particles:
         self.live[:] = True
         self.active[:] = True
         self.in_mouth = 0
+        self._frozen = None
         self._refresh_gravity()
 
+    @property
+    def frozen(self) -> np.ndarray:
+        """Which particles are frozen (held in a frame, parked meanwhile)."""
+        return np.zeros(self.count, dtype=bool) if self._frozen is None else ~np.isnan(self._frozen[:, 0])
+
     def _refresh_gravity(self) -> None:
-        """Gravity for the particles still in play."""
-        in_play = self.ids[self.live | self.active]
+        """Gravity for the particles still in play (and not frozen)."""
+        in_play = self.ids[(self.live | self.active) & ~self.frozen]
         self.world.set_gravity("particles", [(int(b), -1, PARTICLE_MASS) for b in in_play])
+
+    def freeze(self, frame_position: np.ndarray, frame_orientation: np.ndarray) -> None:
+        """Hold the live particles where they are in a frame (the cup's) and park them until :meth:`release`."""
+        c = self.world.client
+        indices = np.flatnonzero(self.live)
+        inverse = p.invertTransform(frame_position, frame_orientation, physicsClientId=c)
+        self._frozen = np.full((self.count, 3), np.nan)
+        for i, position in zip(indices, self.positions(indices)):
+            self._frozen[i] = p.multiplyTransforms(*inverse, position, (0, 0, 0, 1), physicsClientId=c)[0]
+        self._park(indices)
+        self._refresh_gravity()
+
+    def release(self, frame_position: np.ndarray, frame_orientation: np.ndarray, linear_velocity: np.ndarray,
+                angular_velocity: np.ndarray) -> None:
+        """Put the frozen particles back where the frame now holds them, moving with it (rigid-body velocity)."""
+        c = self.world.client
+        for i in np.flatnonzero(self.frozen):
+            position = np.asarray(p.multiplyTransforms(frame_position, frame_orientation, self._frozen[i],
+                                                       (0, 0, 0, 1), physicsClientId=c)[0])
+            velocity = linear_velocity + np.cross(angular_velocity, position - frame_position)
+            p.resetBasePositionAndOrientation(int(self.ids[i]), position.tolist(), (0, 0, 0, 1), physicsClientId=c)
+            p.resetBaseVelocity(int(self.ids[i]), velocity.tolist(), (0, 0, 0), physicsClientId=c)
+        self._frozen = None
+        self._refresh_gravity()
+
+    def velocities(self, indices: np.ndarray) -> np.ndarray:
+        c = self.world.client
+        return np.array([p.getBaseVelocity(int(self.ids[i]), physicsClientId=c)[0] for i in indices]).reshape(-1, 3)
 
     def positions(self, indices: np.ndarray) -> np.ndarray:
         c = self.world.client
@@ -102,7 +142,7 @@ class Particles:
         hit = self.active & np.isin(self.ids, list(touching))
         events.hit = int(hit.sum())
 
-        live_idx = np.flatnonzero(self.live)
+        live_idx = np.flatnonzero(self.live & ~self.frozen)  # frozen water is in its cup
         eaten = np.zeros(self.count, dtype=bool)
         spilled = np.zeros(self.count, dtype=bool)
         if len(live_idx):

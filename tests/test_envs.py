@@ -4,6 +4,7 @@ from __future__ import annotations
 import gymnasium as gym
 import humanaware_envs
 import numpy as np
+import pybullet as p
 import pytest
 from gymnasium.utils.env_checker import check_env
 from humanaware_envs import ENV_IDS, PREFERENCE_FEATURES, PREFERENCE_SETTINGS
@@ -177,3 +178,26 @@ def test_pettingzoo_view_ends_both_agents_at_success():
     env.close()
     assert infos["robot"]["success"] and steps < 200
     assert all(terminations.values()) and not any(truncations.values())
+
+
+def test_rigid_water_rests_frozen_in_the_carried_cup_and_pours_once_tilted():
+    """water='rigid_when_settled': the settled water is held in the cup (no contacts) until the lip pour tilts it,
+    then is released inside the cup and simulated (it reaches the mouth)."""
+    from humanaware_envs.scripted import scripted_robot
+
+    with pytest.raises(ValueError, match=r"unknown water 'fast'; valid values: \['particles', 'rigid_when_settled'\]"):
+        gym.make("humanaware/DrinkingSawyer-v0", water="fast")
+    env = gym.make("humanaware/DrinkingSawyer-v0", impairment="none", terminate_on_success=False,
+                   water="rigid_when_settled").unwrapped
+    env.reset(seed=0)
+    drinker, water, released = scripted_robot(env), env.particles, None
+    for step in range(120):
+        env.step(drinker())
+        if step == 10:  # at rest in the upright cup, carried towards the mouth
+            assert water.frozen.sum() == water.live.sum() == water.count
+            assert not any(p.getContactPoints(bodyA=int(body), physicsClientId=env.client) for body in water.ids)
+        if released is None and step > 10 and not water.frozen.any():
+            released = step  # just put back, where the cup holds them now
+            assert water.live.sum() == water.count and env._inside_tool(water.positions(range(water.count))).all()
+    assert released is not None and water.in_mouth >= env.success_count
+    env.close()

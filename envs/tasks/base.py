@@ -98,10 +98,10 @@ class AssistiveEnv(gym.Env):
         super().__init__()
         robot_spec(robot)  # validates the name before any PyBullet work
         self._preference_weights = resolve_preference_weights(preference, preference_weights)
-        _check_choice("impairment", impairment, ("random",) + IMPAIRMENTS)
-        _check_choice("gender", gender, ("random",) + GENDERS)
-        _check_choice("placement", placement, ("pool", "search"))
-        _check_choice("render_mode", render_mode, (None,) + tuple(self.metadata["render_modes"]))
+        check_choice("impairment", impairment, ("random",) + IMPAIRMENTS)
+        check_choice("gender", gender, ("random",) + GENDERS)
+        check_choice("placement", placement, ("pool", "search"))
+        check_choice("render_mode", render_mode, (None,) + tuple(self.metadata["render_modes"]))
         if not isinstance(terminate_on_success, bool):
             raise ValueError(f"terminate_on_success must be True or False, got {terminate_on_success!r}")
         self.robot_name = robot
@@ -441,6 +441,6 @@ class AssistiveEnv(gym.Env):
             self._closed = True
 
 
-def _check_choice(name: str, value: Any, allowed: Sequence[Any]) -> None:
+def check_choice(name: str, value: Any, allowed: Sequence[Any]) -> None:
     if value not in allowed:
         raise ValueError(f"unknown {name} {value!r}; valid values: {list(allowed)}")

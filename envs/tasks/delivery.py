@@ -15,7 +15,7 @@ from humanaware_envs.bodies import furniture, human as human_body, tools
 from humanaware_envs.bodies.human import Human
 from humanaware_envs.particles import Particles
 from humanaware_envs.preferences import preference_features
-from humanaware_envs.tasks.base import AssistiveEnv, StepTerms
+from humanaware_envs.tasks.base import AssistiveEnv, StepTerms, check_choice
 
 HEAD_START_DEGREES = 30.0
 CUP_CHECK_RADIUS = 0.05  # water within this radius of the cup axis is still in the cup
@@ -31,6 +31,11 @@ CUP_GRIP: dict[str, tuple[float, float, float]] = {
 CUP_GRIP_DEFAULT = (0.0, 0.0, -0.05)
 #: the reference's cup frame for reward and particles, in its mesh frame: translate (0, 0.06, 0), then Rx(π/2)
 REFERENCE_CUP_FRAME = ((0.0, 0.06, 0.0), tuple(p.getQuaternionFromEuler((np.pi / 2, 0.0, 0.0))))
+#: Drinking's water: every particle simulated (the reference's), or held rigid in the cup while it rests there
+WATER_MODELS = ("particles", "rigid_when_settled")
+FREEZE_TILT = np.deg2rad(10.0)  # rigid_when_settled: the cup's axis within this of vertical, water at rest ...
+SETTLED_SPEED = 0.02  # ... every live particle slower than this (m/s) relative to the cup: the water freezes
+RELEASE_TILT = np.deg2rad(20.0)  # tilted beyond this, frozen water is simulated again
 
 
 class MouthDeliveryEnv(AssistiveEnv):
@@ -182,6 +187,40 @@ class DrinkingEnv(MouthDeliveryEnv):
     tool_name = "cup"
     cup_profile = "tapered"  # a key of tools.CUP_RIM
 
+    def __init__(self, *args, water: str = "particles", **kwargs) -> None:
+        """:param water: ``particles`` (every particle simulated, as the reference) or ``rigid_when_settled``
+            (faster: water at rest in a near-upright cup is held rigid in it until the cup tilts past
+            ``RELEASE_TILT``; docs/environments.md). Other arguments: :class:`AssistiveEnv`."""
+        check_choice("water", water, WATER_MODELS)
+        self.water = water
+        super().__init__(*args, **kwargs)
+
+    def _task_step(self) -> StepTerms:
+        if self.water == "particles":
+            return super()._task_step()
+        tilt = cup_tilt(self.tool_orientation)
+        if self.particles.frozen.any() and tilt > RELEASE_TILT:
+            self.particles.release(self.tool_position, self.tool_orientation, *self._cup_velocity())
+        terms = super()._task_step()
+        if not self.particles.frozen.any() and tilt < FREEZE_TILT and self._water_at_rest():
+            self.particles.freeze(self.tool_position, self.tool_orientation)
+        return terms
+
+    def _cup_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        linear, angular = p.getBaseVelocity(self.tool, physicsClientId=self.client)
+        return np.asarray(linear), np.asarray(angular)
+
+    def _water_at_rest(self) -> bool:
+        """Every live particle is inside the cup and moves with it (within ``SETTLED_SPEED``)."""
+        live = np.flatnonzero(self.particles.live)
+        if not len(live):
+            return False
+        positions = self.particles.positions(live)
+        linear, angular = self._cup_velocity()
+        with_cup = linear + np.cross(angular, positions - self.tool_position)
+        relative = np.linalg.norm(self.particles.velocities(live) - with_cup, axis=1)
+        return bool(self._inside_tool(positions).all() and (relative < SETTLED_SPEED).all())
+
     def _build_tool(self) -> int:
         return tools.cup(self.client, profile=self.cup_profile)
 
@@ -221,6 +260,11 @@ def reference_cup_frame(cup_orientation: Sequence[float]) -> tuple[float, float,
     _, to_mesh = p.invertTransform((0, 0, 0), tools.UPSTREAM_TO_BODY["cup"])
     _, mesh = p.multiplyTransforms((0, 0, 0), cup_orientation, (0, 0, 0), to_mesh)
     return tuple(p.multiplyTransforms((0, 0, 0), mesh, *REFERENCE_CUP_FRAME)[1])
+
+
+def cup_tilt(cup_orientation: Sequence[float]) -> float:
+    """Angle in radians between the cup's axis (its body z, up when upright) and the world's vertical."""
+    return float(np.arccos(np.clip(p.getMatrixFromQuaternion(cup_orientation)[8], -1.0, 1.0)))
 
 
 def cup_tilt_term(cup_orientation: Sequence[float]) -> float:

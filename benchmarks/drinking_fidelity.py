@@ -63,13 +63,20 @@ VARIANTS: dict[str, Callable[..., DrinkingEnv]] = {
 }
 
 
-def ours_episode(env: DrinkingEnv, seed: int) -> dict[str, Any]:
-    """One lip-pour episode of ours: its statistics, env CPU seconds and CPU ms per stepSimulation."""
+def random_arm(env: DrinkingEnv, seed: int) -> Callable[[], dict[str, np.ndarray]]:
+    """Uniform random robot actions in [-1, 1] from ``seed``, the person still: the cup moved erratically."""
+    rng = np.random.default_rng(seed)
+    return lambda: {"robot": rng.uniform(-1.0, 1.0, 7), "human": np.zeros(env.action_space["human"].shape)}
+
+
+def ours_episode(env: DrinkingEnv, seed: int, policy: str = "lip") -> dict[str, Any]:
+    """One episode of ours (the lip pour, or random arm actions): its statistics, env CPU seconds and CPU ms per
+    stepSimulation."""
     from env_speed import PhysicsClock  # benchmarks/ is on the path; it needs SB3, absent from the reference's venv
 
     cpu = time.process_time()
     env.reset(seed=seed)
-    drinker = ScriptedDrinker(env)
+    drinker = ScriptedDrinker(env) if policy == "lip" else random_arm(env, seed)
     task_reward, features, info = 0.0, np.zeros(len(PREFERENCE_FEATURES)), {}
     with PhysicsClock() as clock:  # the episode's stepSimulation calls: FRAME_SKIP per step
         for _ in range(EPISODE_STEPS):
@@ -162,11 +169,13 @@ def main() -> None:
     parser.add_argument("--robot", default="sawyer")
     parser.add_argument("--seeds", type=int, default=6)
     parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--policy", choices=["lip", "random"], default="lip",
+                        help="ours only: the lip pour, or random arm actions (seeded by the episode's seed)")
     args = parser.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     if args.sim == "ours":
         env = VARIANTS[args.variant](robot=args.robot, impairment="none", terminate_on_success=False)
-        run: Callable[[int], dict[str, Any]] = lambda seed: ours_episode(env, seed)  # noqa: E731
+        run: Callable[[int], dict[str, Any]] = lambda seed: ours_episode(env, seed, args.policy)  # noqa: E731
     else:
         run = lambda seed: reference_episode(args.robot, seed)  # noqa: E731
     rows = []

@@ -67,6 +67,7 @@ class Particles:
         self.active = np.zeros(self.count, dtype=bool)
         self.in_mouth = 0
         self._frozen: np.ndarray | None = None  # (count, 3): frozen particles' positions in the frame, else nan
+        self._carrier: tuple[int, float] | None = None  # the body carrying frozen water, and its own mass
 
     @staticmethod
     def _park_positions(indices: np.ndarray) -> np.ndarray:
@@ -81,7 +82,7 @@ class Particles:
         self.live[:] = True
         self.active[:] = True
         self.in_mouth = 0
-        self._frozen = None
+        self._thaw()
         self._refresh_gravity()
 
     @property
@@ -94,8 +95,9 @@ class Particles:
         in_play = self.ids[(self.live | self.active) & ~self.frozen]
         self.world.set_gravity("particles", [(int(b), -1, PARTICLE_MASS) for b in in_play])
 
-    def freeze(self, frame_position: np.ndarray, frame_orientation: np.ndarray) -> None:
-        """Hold the live particles where they are in a frame (the cup's) and park them until :meth:`release`."""
+    def freeze(self, carrier: int, frame_position: np.ndarray, frame_orientation: np.ndarray) -> None:
+        """Hold the live particles where they are in the frame of ``carrier`` (the cup) and park them until
+        :meth:`release`; meanwhile the carrier bears their mass and weight, so that the arm feels the water."""
         c = self.world.client
         indices = np.flatnonzero(self.live)
         inverse = p.invertTransform(frame_position, frame_orientation, physicsClientId=c)
@@ -103,6 +105,11 @@ class Particles:
         for i, position in zip(indices, self.positions(indices)):
             self._frozen[i] = p.multiplyTransforms(*inverse, position, (0, 0, 0, 1), physicsClientId=c)[0]
         self._park(indices)
+        water = len(indices) * PARTICLE_MASS
+        own = p.getDynamicsInfo(carrier, -1, physicsClientId=c)[0]
+        self._carrier = (carrier, own)
+        p.changeDynamics(carrier, -1, mass=own + water, physicsClientId=c)
+        self.world.set_gravity("frozen water", [(carrier, -1, water)])
         self._refresh_gravity()
 
     def release(self, frame_position: np.ndarray, frame_orientation: np.ndarray, linear_velocity: np.ndarray,
@@ -115,8 +122,16 @@ class Particles:
             velocity = linear_velocity + np.cross(angular_velocity, position - frame_position)
             p.resetBasePositionAndOrientation(int(self.ids[i]), position.tolist(), (0, 0, 0, 1), physicsClientId=c)
             p.resetBaseVelocity(int(self.ids[i]), velocity.tolist(), (0, 0, 0), physicsClientId=c)
-        self._frozen = None
+        self._thaw()
         self._refresh_gravity()
+
+    def _thaw(self) -> None:
+        """No frozen water: the carrier gets its own mass back and no longer bears the water's weight."""
+        if self._carrier is not None:
+            carrier, own = self._carrier
+            p.changeDynamics(carrier, -1, mass=own, physicsClientId=self.world.client)
+            self.world.set_gravity("frozen water", [])
+        self._frozen, self._carrier = None, None
 
     def velocities(self, indices: np.ndarray) -> np.ndarray:
         c = self.world.client

@@ -203,7 +203,7 @@ class DrinkingEnv(MouthDeliveryEnv):
             self.particles.release(self.tool_position, self.tool_orientation, *self._cup_velocity())
         terms = super()._task_step()
         if not self.particles.frozen.any() and tilt < FREEZE_TILT and self._water_at_rest():
-            self.particles.freeze(self.tool_position, self.tool_orientation)
+            self.particles.freeze(self.tool, self.tool_position, self.tool_orientation)
         return terms
 
     def _cup_velocity(self) -> tuple[np.ndarray, np.ndarray]:

@@ -5,7 +5,8 @@
 checkpoint: the same command), evaluates it on the study's starts twice (its co-trained person: ``eval.json``;
 one common scripted person: ``eval-scripted-...``) and collects it into ``results/fair30/``.
 ``python benchmarks/fair_study.py keep`` lists what to commit of the runs in progress (studies/README.md).
-``python benchmarks/fair_study.py report`` writes ``docs/RESULTS.md`` from ``results/fair30/`` alone.
+``python benchmarks/fair_study.py report`` writes ``docs/RESULTS.md`` from ``results/fair30/`` alone (its
+``FINDINGS.md``, written by hand from the tables, first).
 
 Every arm has the shipped preset's PPO settings and budget, one env per run (``n_envs: 1, n_steps: 4000``: the
 same 4000-step rollouts as the preset's two workers, so that two runs share the two cores) and the same
@@ -114,7 +115,9 @@ def main(argv: list[str] | None = None) -> None:
     else:
         common = evaluation_name(COMMON_PERSON, EPISODES, FIRST_SEED, False)
         text = results.report(RESULTS / STUDY, common=common)
-        write_atomically(args.out, HEADER + progress() + "\n\n" + text)
+        findings = RESULTS / STUDY / "FINDINGS.md"  # written by hand from the tables: what they show and why
+        notes = findings.read_text() + "\n" if findings.is_file() else ""
+        write_atomically(args.out, HEADER + notes + progress() + "\n\n" + text)
         print(f"written: {args.out}")
 
 

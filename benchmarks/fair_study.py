@@ -39,6 +39,7 @@ BUDGET = 300_000
 RUNS = Path("studies/fair30")
 RESULTS = Path("results")
 STUDY = "fair30"
+PILOT_RUNS, PILOT = Path("studies/pilot30"), "pilot30"  # the budget pilot: other budgets than BUDGET
 EPISODES, FIRST_SEED = 200, 2000
 COMMON_PERSON = "scripted"
 ONE_ENV = {"n_envs": 1, "n_steps": 4000}
@@ -59,22 +60,24 @@ ARMS: dict[str, tuple[str, dict[str, object]]] = {
 OFF_POLICY = {"td3", "maddpg"}
 
 
-def spec(arm: str, setting: str, seed: int) -> RunSpec:
-    """The run of one arm on one setting and seed."""
+def spec(arm: str, setting: str, seed: int, budget: int = BUDGET) -> RunSpec:
+    """The run of one arm on one setting and seed (``budget``: the study's, or the budget pilot's)."""
     if arm not in ARMS:
         raise SystemExit(f"unknown arm {arm!r}; the study's arms: {', '.join(ARMS)}")
     algo, params = ARMS[arm]
-    return RunSpec(algo=algo, env=ENV, setting=setting, seed=seed, timesteps=BUDGET, name="" if arm == algo else arm,
+    return RunSpec(algo=algo, env=ENV, setting=setting, seed=seed, timesteps=budget, name="" if arm == algo else arm,
                    params={**(ONE_ENV if arm not in OFF_POLICY else {}), **params})
 
 
-def run(arm: str, setting: str, seed: int, progress: bool = False) -> Path:
-    """Train (or resume), evaluate with the co-trained and the common person, collect; return the results folder."""
-    folder = train_run(spec(arm, setting, seed), RUNS, progress=progress)
+def run(arm: str, setting: str, seed: int, progress: bool = False, budget: int = BUDGET) -> Path:
+    """Train (or resume), evaluate with the co-trained and the common person, collect; return the results folder.
+    Another ``budget`` than the study's is the budget pilot: its runs go to ``studies/pilot30/``, ``results/pilot30/``."""
+    runs, study = (RUNS, STUDY) if budget == BUDGET else (PILOT_RUNS, PILOT)
+    folder = train_run(spec(arm, setting, seed, budget), runs, progress=progress)
     evaluate_run(folder, episodes=EPISODES, seed=FIRST_SEED, name="eval")
     evaluate_run(folder, episodes=EPISODES, human=COMMON_PERSON, seed=FIRST_SEED,
                  name=evaluation_name(COMMON_PERSON, EPISODES, FIRST_SEED, False))
-    return results.collect(folder, RESULTS, STUDY)
+    return results.collect(folder, RESULTS, study)
 
 
 def kept_paths(runs: Path = RUNS) -> list[Path]:
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> None:
     one.add_argument("--setting", required=True, choices=sorted(PREFERENCE_SETTINGS))
     one.add_argument("--seed", type=int, required=True)
     one.add_argument("--progress", action="store_true")
+    one.add_argument("--budget", type=int, default=BUDGET, help=f"steps (default {BUDGET:,}; another: the pilot)")
     commands.add_parser("keep", help="the paths to commit of every run in studies/fair30/ (studies/README.md)")
     report = commands.add_parser("report", help="docs/RESULTS.md from results/fair30/")
     report.add_argument("--out", default="docs/RESULTS.md")
@@ -111,7 +115,7 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "keep":
         print("\n".join(str(path) for path in kept_paths()))
     elif args.command == "run":
-        print(f"collected: {run(args.arm, args.setting, args.seed, args.progress)}")
+        print(f"collected: {run(args.arm, args.setting, args.seed, args.progress, args.budget)}")
     else:
         common = evaluation_name(COMMON_PERSON, EPISODES, FIRST_SEED, False)
         text = results.report(RESULTS / STUDY, common=common)

@@ -42,7 +42,8 @@ def test_headroom_and_its_share_are_over_seeds(tmp_path):
         _record(tmp_path, "humanaware_ppo", seed, ours)
     text = results.report(tmp_path)
     # headroom 119 - 101 = 18 (Welch: dof 2, t 4.303, s.e. √2); ours 111 - 101 = 10, a share of 56 %
-    assert "| FeedingSawyer-v0 | setting1 | 2 / 2 | 101.0 ± 12.7 | 119.0 ± 12.7 | 18.0 ± 6.1 |" in text
+    # PPO's weighted penalties: -1 - 1 - 10 = -12 on both seeds
+    assert "| FeedingSawyer-v0 | setting1 | 2 / 2 | 101.0 ± 12.7 | 119.0 ± 12.7 | 18.0 ± 6.1 | -12.0 ± 0.0 |" in text
     assert "| FeedingSawyer-v0 | setting1 | humanaware_ppo | 2 | 111.0 ± 12.7 | 10.0 ± 6.1 | 56% |" in text
     assert text.index("| ppo | 2 |") > 0 and "| humanaware_ppo | 0 | 0.900 |" in text
 

@@ -170,16 +170,22 @@ def _values(records: list[dict[str, Any]], key: str = "human_reward") -> list[fl
 
 
 def headroom_table(records: list[dict[str, Any]]) -> str:
-    """Per (env, setting): PPO and co-opt human reward over seeds, and the headroom co-opt − PPO."""
+    """Per (env, setting): PPO and co-opt human reward over seeds, the headroom co-opt − PPO, and PPO's weighted
+    preference penalties (the five penalty columns summed): the most that serving the preference can win back
+    without more task reward, so a setting where they are small has little headroom whatever the method."""
+    penalties = [key for key, _ in COLUMNS if key.startswith("penalty_")]
     rows = []
     for (env, setting), arms in sorted(_by_condition(records).items()):
         ppo, oracle = _values(arms.get(BASELINE, [])), _values(arms.get(ORACLE, []))
         if not ppo and not oracle:
             continue
+        stakes = [sum(r["means"][key] for key in penalties) for r in arms.get(BASELINE, [])]
         rows.append([env.removeprefix("humanaware/"), setting, f"{len(ppo)} / {len(oracle)}",
                      _cell(*mean_ci(ppo)) if ppo else "–", _cell(*mean_ci(oracle)) if oracle else "–",
-                     _cell(*welch(ppo, oracle)) if ppo and oracle else "–"])
-    return markdown_table(["env", "setting", "seeds (PPO / co-opt)", "PPO", "co-opt", "headroom"], rows)
+                     _cell(*welch(ppo, oracle)) if ppo and oracle else "–",
+                     _cell(*mean_ci(stakes)) if stakes else "–"])
+    return markdown_table(["env", "setting", "seeds (PPO / co-opt)", "PPO", "co-opt", "headroom",
+                           "PPO's weighted penalties"], rows)
 
 
 def arms_table(records: list[dict[str, Any]]) -> str:

@@ -8,6 +8,14 @@ one common scripted person: ``eval-scripted-...``) and collects it into ``result
 ``python benchmarks/fair_study.py report`` writes ``docs/RESULTS.md`` from ``results/fair30/`` alone (its
 ``FINDINGS.md``, written by hand from the tables, first).
 
+Stages (issue 30): the budget pilot (PPO and co-opt, setting1, seed 0, 1M against the study's 300k); the
+headroom (PPO and co-opt, 3 seeds) on setting1 and setting2, whose stakes are large (PPO's weighted preference
+penalties: −22.5 and −21.6 to −30.5 per episode), and one seed each on setting0, setting3 and setting4, whose
+stakes (−3.6, −0.4, −1.1) already bound their headroom below the 5 that the confirmatory stage needs (co-opt can
+win back at most PPO's penalties plus the task reward PPO leaves); then every arm with 5 seeds on the settings
+whose headroom is at least 5. A 300k run of FeedingSawyer costs about 1.3 CPU-hours (about 62 env steps per
+CPU-second with the person co-trained, two runs side by side).
+
 Every arm has the shipped preset's PPO settings and budget, one env per run (``n_envs: 1, n_steps: 4000``: the
 same 4000-step rollouts as the preset's two workers, so that two runs share the two cores) and the same
 evaluation starts. Runs live in ``studies/fair30/`` while they train (``studies/README.md``).

@@ -23,17 +23,23 @@ import pybullet
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
-# Assistive Gym 1.0 on stock PyBullet, env steps per CPU-second incl. reset, measured side by side
-# with ours on the same machine (issue 11). No CPU-time figures for the other robots.
-REFERENCE = {
-    "humanaware/FeedingSawyer-v0": 95.8,
-    "humanaware/DrinkingSawyer-v0": 44.9,
-    "humanaware/BedBathingSawyer-v0": 62.9,
-    "humanaware/FeedingPR2-v0": None,
-    "humanaware/FeedingBaxter-v0": None,
-    "humanaware/FeedingJaco-v0": None,
-    "humanaware/FeedingPanda-v0": None,
-}
+# Assistive Gym 1.0 on the reference kit (../shared/reference-sim: stock PyBullet with the fork's per-body gravity
+# emulated, so that food and water settle as in the fork), env steps per CPU-second incl. reset, random actions:
+# `python3 bench.py --task T --episodes 5` (steps_per_cpu_s_excl_emulation), measured beside this script on the
+# same idle machine (docs/benchmarks.md, "Environment speed"). No reference figures for the other robots.
+# 2026-12-20, 3 episodes from seed 0 (the machine was slower that day than on earlier ones: compare the ratio).
+REFERENCE_FEEDING, REFERENCE_DRINKING, REFERENCE_BED_BATHING = 26.04, 7.28, 21.66
+#: (env id, env kwargs, the reference's figure for the same task and robot)
+ROWS: list[tuple[str, dict[str, Any], float | None]] = [
+    ("humanaware/FeedingSawyer-v0", {}, REFERENCE_FEEDING),
+    ("humanaware/DrinkingSawyer-v0", {}, REFERENCE_DRINKING),
+    ("humanaware/DrinkingSawyer-v0", {"water": "rigid_when_settled"}, REFERENCE_DRINKING),
+    ("humanaware/BedBathingSawyer-v0", {}, REFERENCE_BED_BATHING),
+    ("humanaware/FeedingPR2-v0", {}, None),
+    ("humanaware/FeedingBaxter-v0", {}, None),
+    ("humanaware/FeedingJaco-v0", {}, None),
+    ("humanaware/FeedingPanda-v0", {}, None),
+]
 
 
 @dataclass
@@ -124,8 +130,9 @@ def main() -> None:
     print("| env | steps per wall-s | steps per CPU-s | CPU ms per step | CPU ms per reset | "
           "reference (steps per CPU-s) | ours / reference (CPU) | physics ceiling (steps per CPU-s) |")
     print("|---|---|---|---|---|---|---|---|")
-    for env_id, ref in REFERENCE.items():
-        print(single_process(env_id, args.episodes).row(env_id, ref), flush=True)
+    for env_id, kwargs, ref in ROWS:
+        label = env_id + "".join(f", {key}={value}" for key, value in kwargs.items())
+        print(single_process(env_id, args.episodes, **kwargs).row(label, ref), flush=True)
     sub = subprocess_workers("humanaware/FeedingSawyer-v0", args.episodes)
     print(f"| humanaware/FeedingSawyer-v0, SubprocVecEnv ×2 | {sub:.0f} | – | – | – | – | – | – |")
 

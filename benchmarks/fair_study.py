@@ -112,7 +112,8 @@ def main(argv: list[str] | None = None) -> None:
     one.add_argument("--seed", type=int, required=True)
     one.add_argument("--progress", action="store_true")
     one.add_argument("--budget", type=int, default=BUDGET, help=f"steps (default {BUDGET:,}; another: the pilot)")
-    commands.add_parser("keep", help="the paths to commit of every run in studies/fair30/ (studies/README.md)")
+    keep = commands.add_parser("keep", help="the paths to commit of every run in studies/fair30/ (studies/README.md)")
+    keep.add_argument("--runs", type=Path, default=RUNS, help=f"the runs' root (default {RUNS}; the pilot's: {PILOT_RUNS})")
     report = commands.add_parser("report", help="docs/RESULTS.md from results/fair30/")
     report.add_argument("--out", default="docs/RESULTS.md")
     args = parser.parse_args(argv)
@@ -121,7 +122,7 @@ def main(argv: list[str] | None = None) -> None:
             one_spec = spec(arm, "setting1", 0)
             print(f"{arm}: --algo {one_spec.algo} --params {json.dumps(one_spec.params)}")
     elif args.command == "keep":
-        print("\n".join(str(path) for path in kept_paths()))
+        print("\n".join(str(path) for path in kept_paths(args.runs)))
     elif args.command == "run":
         print(f"collected: {run(args.arm, args.setting, args.seed, args.progress, args.budget)}")
     else:

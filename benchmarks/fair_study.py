@@ -31,6 +31,7 @@ from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware.common.files import write_atomically
 from sb3_humanaware.experiments import results
+from sb3_humanaware.experiments.checkpoints import TrainingInterrupted
 from sb3_humanaware.experiments.evaluation import markdown_table
 from sb3_humanaware.experiments.runs import (
     RunSpec,
@@ -102,7 +103,7 @@ def kept_paths(runs: Path = RUNS) -> list[Path]:
     return paths
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int | None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = parser.add_subparsers(dest="command", required=True)
     commands.add_parser("plan", help="the arms and their parameters")
@@ -124,7 +125,11 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "keep":
         print("\n".join(str(path) for path in kept_paths(args.runs)))
     elif args.command == "run":
-        print(f"collected: {run(args.arm, args.setting, args.seed, args.progress, args.budget)}")
+        try:
+            print(f"collected: {run(args.arm, args.setting, args.seed, args.progress, args.budget)}")
+        except TrainingInterrupted as interrupted:  # Ctrl-C or SIGTERM: the checkpoint is saved; the same command resumes
+            print(f"fair_study run: {interrupted}", file=sys.stderr)
+            return 128 + interrupted.signum
     else:
         common = evaluation_name(COMMON_PERSON, EPISODES, FIRST_SEED, False)
         text = results.report(RESULTS / STUDY, common=common)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from sb3_humanaware.common.files import write_atomically
+from sb3_humanaware.common.files import atomic_path, write_atomically
 from sb3_humanaware.experiments import tables
 from sb3_humanaware.experiments.evaluation import COLUMNS, markdown_table, mean_ci, t_quantile_95
 from sb3_humanaware.experiments.runs import (
@@ -120,8 +120,8 @@ def collect(run: str | Path, results: str | Path, study: str) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     for name in [*_COPIED, *(p.name for p in run.glob("eval*.json")), *(p.name for p in run.glob("eval*_episodes.csv"))]:
         if (run / name).is_file():
-            shutil.copyfile(run / name, out / f".{name}.tmp")
-            (out / f".{name}.tmp").replace(out / name)
+            with atomic_path(out / name) as temporary:
+                shutil.copyfile(run / name, temporary)
     write_atomically(out / TRAINING_CURVE, curve_csv(training_episodes(run)))
     write_atomically(out / SUMMARY, json.dumps(run_summary(run), indent=2))
     return out

@@ -25,6 +25,7 @@ SPEED_PER_ACTION = 5 * ACTION_SCALE  # gain * this ≈ radians moved per step at
 POUR_RATE = np.deg2rad(1.0)  # cup tilt added per step once the lip is at the mouth
 POUR_MAX = np.deg2rad(110.0)
 LIP_POUR_START = 0.10  # metres from the lip to the mouth when the tilt starts (upright, the cup body stops it short)
+LEVEL_TILT = np.deg2rad(5.0)  # about this far from upright, the rim's lowest point turns from `towards` to the lowest
 WIPE_PRESS = 0.02  # metres the cloth target sits inside the arm's surface line
 WIPE_STEPS_PER_SEGMENT = 60
 
@@ -98,14 +99,20 @@ def lowest_rim_point(cup_orientation: Sequence[float], rim: tuple[float, float],
                      towards: np.ndarray) -> np.ndarray:
     """The rim's lowest point in the cup's body frame (``rim``: height and radius, ``tools.CUP_RIM``).
 
-    An upright cup's rim is level: then the point on the side of the world direction ``towards``.
+    A nearly level rim's lowest point would swing round the rim with the cup's slightest wobble, so the direction
+    is the world's down in the rim's plane (its length is the sine of the tilt) plus ``towards`` in that plane
+    scaled by ``sin(LEVEL_TILT)``: within a few degrees of upright the point on the side of the world direction
+    ``towards``, beyond them the lowest one, turning smoothly in between (and the same as the lowest one
+    whenever the cup tilts towards ``towards``).
     """
     rotation = _rotation(cup_orientation)
     axis = rotation[:, 2]
-    down = np.array([0.0, 0.0, -1.0]) - axis * -axis[2]  # world down, in the rim's plane
-    if np.linalg.norm(down) < 1e-3:
-        down = towards - axis * (towards @ axis)
-    direction = rotation.T @ (down / np.linalg.norm(down))
+    down = np.array([0.0, 0.0, -1.0]) + axis * axis[2]  # world down, in the rim's plane
+    side = towards - axis * (towards @ axis)  # (none when the axis points along `towards`: the rim is then vertical)
+    direction = down + np.sin(LEVEL_TILT) * side / max(np.linalg.norm(side), 1e-12)
+    if np.linalg.norm(direction) < 1e-9:  # tilted LEVEL_TILT exactly away from `towards`
+        direction = down
+    direction = rotation.T @ (direction / np.linalg.norm(direction))
     return np.array([0.0, 0.0, rim[0]]) + rim[1] * direction
 
 

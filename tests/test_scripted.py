@@ -142,12 +142,12 @@ def test_the_committed_lip_pours_give_the_fidelity_table_in_the_docs(capsys):
     summaries = {line["group"]: line for line in lines if "group" in line}
     ours, reference = summaries["ours faithful"], summaries["reference AG 1.0"]
     assert (ours["seeds"], reference["seeds"]) == ("0-29 (30)", "0-29 (30)")
-    assert (ours["delivered_share"][0], ours["successes"]) == (0.874, "27 of 30")
-    assert (reference["delivered_share"][0], reference["successes"]) == (0.774, "23 of 30")
+    assert (ours["delivered_share"][0], ours["successes"]) == (0.968, "29 of 30")
+    assert (reference["delivered_share"][0], reference["successes"]) == (0.77, "23 of 30")
     difference = next(line for line in lines if "difference" in line)
-    assert (difference["difference"], difference["welch_95"]) == (6.4, 9.68)
+    assert (difference["difference"], difference["welch_95"]) == (12.67, 7.21)
     docs = (root / "docs" / "benchmarks.md").read_text()
-    assert "| ours, faithful | 55.9 ± 3.5 (87 %) | 1.7 ± 0.7 | 27 of 30 |" in docs and "+6.4 ± 9.7 particles" in docs
+    assert "| ours, faithful | 62.0 ± 0.9 (97 %) | 2.0 ± 0.9 | 29 of 30 |" in docs and "+12.7 ± 7.2 particles" in docs
 
 
 @pytest.mark.parametrize("wobble_deg", [0.0, 0.05, 0.5, 2.0])

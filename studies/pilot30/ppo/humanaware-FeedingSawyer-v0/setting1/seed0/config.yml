@@ -26,5 +26,5 @@ humanaware/FeedingSawyer-v0:
   callback:
   - sb3_humanaware.HumanCoTraining:
       save_path: studies/pilot30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/human.zip
-      load_path: studies/pilot30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/zoo/ppo/humanaware-FeedingSawyer-v0_5/checkpoints/642107/human.zip
+      load_path: studies/pilot30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/zoo/ppo/humanaware-FeedingSawyer-v0_7/checkpoints/735780/human.zip
   - sb3_humanaware.common.episode_metrics.EpisodeMetrics

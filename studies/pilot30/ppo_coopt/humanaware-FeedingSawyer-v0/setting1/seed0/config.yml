@@ -26,5 +26,5 @@ humanaware/FeedingSawyer-v0:
   callback:
   - sb3_humanaware.HumanCoTraining:
       save_path: studies/pilot30/ppo_coopt/humanaware-FeedingSawyer-v0/setting1/seed0/human.zip
-      load_path: studies/pilot30/ppo_coopt/humanaware-FeedingSawyer-v0/setting1/seed0/zoo/ppo_coopt/humanaware-FeedingSawyer-v0_5/checkpoints/641998/human.zip
+      load_path: studies/pilot30/ppo_coopt/humanaware-FeedingSawyer-v0/setting1/seed0/zoo/ppo_coopt/humanaware-FeedingSawyer-v0_7/checkpoints/738000/human.zip
   - sb3_humanaware.common.episode_metrics.EpisodeMetrics

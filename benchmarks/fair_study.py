@@ -10,8 +10,10 @@ first); ``keep`` lists what to commit of the runs in progress (studies/README.md
 
 Every arm has the shipped preset's PPO settings and budget, one env per run (``n_envs: 1, n_steps: 4000``: the
 same 4000-step rollouts as the preset's two workers, so that two runs share the two cores) and the same
-evaluation starts. A 300k run of FeedingSawyer costs about 1.3 CPU-hours (about 62 env steps per CPU-second with
-the person co-trained, two runs side by side). Runs live in ``studies/fair30/`` while they train.
+evaluation starts. The budget is 1M steps, chosen by the budget pilot (300k against 1M on one seed, its rule fixed
+in ``results/fair30/FINDINGS.md`` before its 1M runs ended). A 1M run of PPO or co-opt on FeedingSawyer costs
+about 4.5 CPU-hours (about 62 env steps per CPU-second with the person co-trained, two runs side by side; a 300k
+run 1.3). Runs live in ``studies/fair30/`` while they train, the pilot's 300k runs in ``studies/pilot30/``.
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ import sys
 from sb3_humanaware.experiments.study import Stage, Study
 
 ENV = "humanaware/FeedingSawyer-v0"
-BUDGET = 300_000
+BUDGET = 1_000_000
 HEADROOM = ("ppo", "ppo_coopt")
 #: label -> (algorithm, parameters beside the shared ones). Labels are the run's --name (the algorithm's key for
 #: the two baselines, so that their folders are the CLI's).
@@ -29,7 +31,7 @@ ARMS = {
     "ppo_coopt": ("ppo_coopt", {}),  # the oracle: the person's own reward (it reads the true weights)
     "humanaware_ppo-replay": ("humanaware_ppo", {"utility_kwargs": {"feedback": "replay"}}),  # the paper's method
     # ours (feedback: both): demonstrations and answers, 10 per posterior update (every 20k steps) up to 200 in the
-    # run, so 150 in 300k steps; queries_only asks as many, without anticipation or replays
+    # run (all 200 by 400k steps); queries_only asks as many, without anticipation or replays
     "humanaware_ppo": ("humanaware_ppo", {}),
     "queries_only": ("humanaware_ppo", {"anticipation": False, "utility_kwargs": {"feedback": "queries"}}),
     "humanaware_ppo-no_utility": ("humanaware_ppo", {"utility": False}),  # Table 4
@@ -44,9 +46,9 @@ STUDY = Study(
     shared={"n_envs": 1, "n_steps": 4000}, own_only=frozenset({"td3", "maddpg"}),
     episodes=200, first_seed=2000, common_person="scripted",
     stages=(
-        Stage("pilot", HEADROOM, (ENV,), ("setting1", "setting2"), (0,), budget=1_000_000,
-              why="1M against the study's 300k on one seed: does more training open a gap between PPO and co-opt? "
-                  "(setting2 too: at 300k its oracle learned the task late and ended below PPO's task reward)"),
+        Stage("pilot", HEADROOM, (ENV,), ("setting1", "setting2"), (0,), budget=300_000,
+              why="300k, the budget first planned, against 1M on seed 0: at 300k co-opt − PPO was −0.4 ± 3.6 on "
+                  "setting1, at 1M +6.4 ± 2.8, so the study trains 1M (results/fair30/FINDINGS.md)"),
         Stage("headroom", HEADROOM, (ENV,), ("setting1", "setting2"), (0, 1, 2),
               why="co-opt − PPO with 3 seeds where the stakes are large (PPO's weighted penalties −22.5 on "
                   "setting1, −21.6 to −30.5 on setting2)"),

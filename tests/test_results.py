@@ -74,6 +74,18 @@ def _study_script(name):
     return module
 
 
+def test_the_committed_results_report_is_made_from_the_committed_results(tmp_path, monkeypatch):
+    """docs/RESULTS.md's tables, all but the progress (which reads the runs in training), from results/ alone."""
+    root = Path(__file__).parents[1]
+    monkeypatch.chdir(root)
+    fair = _study_script("fair_study")
+    fair.STUDY.report(tmp_path / "RESULTS.md", fair.HEADER)
+    tables = "\n\nEvaluation `eval`"
+    made, committed = ((path.read_text().partition(tables)[2]) for path in (tmp_path / "RESULTS.md",
+                                                                             root / "docs" / "RESULTS.md"))
+    assert made and made == committed
+
+
 def test_every_arm_of_the_fair_study_trains_the_same_ppo_with_only_its_own_change():
     fair = _study_script("fair_study")
     study = fair.STUDY

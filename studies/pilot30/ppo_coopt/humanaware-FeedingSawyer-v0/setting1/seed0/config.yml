@@ -1,5 +1,5 @@
 humanaware/FeedingSawyer-v0:
-  n_timesteps: 1000000
+  n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 1
   n_steps: 4000
@@ -25,6 +25,5 @@ humanaware/FeedingSawyer-v0:
       human: co-trained
   callback:
   - sb3_humanaware.HumanCoTraining:
-      save_path: studies/pilot30/ppo_coopt/humanaware-FeedingSawyer-v0/setting1/seed0/human.zip
-      load_path: studies/pilot30/ppo_coopt/humanaware-FeedingSawyer-v0/setting1/seed0/zoo/ppo_coopt/humanaware-FeedingSawyer-v0_7/checkpoints/738000/human.zip
+      save_path: studies/headroom30/ppo_coopt/humanaware-FeedingSawyer-v0/setting1/seed0/human.zip
   - sb3_humanaware.common.episode_metrics.EpisodeMetrics

@@ -2,7 +2,7 @@
 - - - algo
     - ppo
   - - conf_file
-    - studies/pilot30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/config.yml
+    - studies/headroom30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/config.yml
   - - device
     - auto
   - - env
@@ -20,7 +20,7 @@
   - - hyperparams
     - null
   - - log_folder
-    - studies/pilot30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/zoo
+    - studies/headroom30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/zoo
   - - log_interval
     - -1
   - - max_total_trials
@@ -34,7 +34,7 @@
   - - n_startup_trials
     - 10
   - - n_timesteps
-    - 1000000
+    - 300000
   - - n_trials
     - 500
   - - no_optim_plots
@@ -62,7 +62,7 @@
   - - study_name
     - null
   - - tensorboard_log
-    - studies/pilot30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/tb
+    - studies/headroom30/ppo/humanaware-FeedingSawyer-v0/setting1/seed0/tb
   - - track
     - false
   - - trained_agent

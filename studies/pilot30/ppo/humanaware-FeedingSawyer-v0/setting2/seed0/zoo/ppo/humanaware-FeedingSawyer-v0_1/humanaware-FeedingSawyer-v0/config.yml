@@ -3,7 +3,7 @@
     - 250
   - - callback
     - - sb3_humanaware.HumanCoTraining:
-          save_path: studies/pilot30/ppo/humanaware-FeedingSawyer-v0/setting2/seed0/human.zip
+          save_path: studies/fair30/ppo/humanaware-FeedingSawyer-v0/setting2/seed0/human.zip
       - sb3_humanaware.common.episode_metrics.EpisodeMetrics
   - - clip_range
     - 0.2
@@ -29,7 +29,7 @@
   - - n_steps
     - 4000
   - - n_timesteps
-    - 1000000
+    - 300000
   - - normalize
     - true
   - - policy

@@ -150,19 +150,25 @@ def test_the_committed_lip_pours_give_the_fidelity_table_in_the_docs(capsys):
     assert "| ours, faithful | 62.0 ± 0.9 (97 %) | 2.0 ± 0.9 | 29 of 30 |" in docs and "+12.7 ± 7.2 particles" in docs
 
 
+def _leaning_cup(heading_deg: float, tilt_deg: float) -> tuple[float, ...]:
+    """An upright cup's orientation tilted ``tilt_deg``, its top leaning towards the world heading ``heading_deg``
+    (0: +y, the person's side; 90: +x)."""
+    import pybullet as p
+
+    heading = np.deg2rad(heading_deg)
+    lean_axis = np.cross([np.sin(heading), np.cos(heading), 0.0], [0.0, 0.0, -1.0])
+    return p.getQuaternionFromAxisAngle(lean_axis.tolist(), np.deg2rad(tilt_deg))
+
+
 @pytest.mark.parametrize("wobble_deg", [0.0, 0.05, 0.5, 2.0])
 @pytest.mark.parametrize("wobble_towards_deg", [0.0, 90.0, 180.0])
 def test_a_nearly_upright_cups_lip_stays_on_the_side_towards_the_person(wobble_deg, wobble_towards_deg):
     """A wobble of a few degrees in any direction must not swing the lip round the rim (it made the lip pour
     aim one rim point at its waypoint while it measured another, and stall: seeds 6, 11, 24 of the 30)."""
-    import pybullet as p
     from humanaware_envs.scripted import lowest_rim_point
 
     rim, towards = (0.1275, 0.044), np.array([0.0, 1.0, 0.0])
-    heading = np.deg2rad(wobble_towards_deg)  # 0: the cup's top leans towards `towards`
-    lean_axis = np.cross([np.sin(heading), np.cos(heading), 0.0], [0.0, 0.0, -1.0])
-    orientation = p.getQuaternionFromAxisAngle(lean_axis.tolist(), np.deg2rad(wobble_deg))
-    point = lowest_rim_point(orientation, rim, towards)
+    point = lowest_rim_point(_leaning_cup(wobble_towards_deg, wobble_deg), rim, towards)
     assert point[2] == pytest.approx(rim[0]) and np.hypot(*point[:2]) == pytest.approx(rim[1])
     assert point[:2] @ towards[:2] / rim[1] > 0.9  # on the person's side (the cup's body frame is the world's here)
 
@@ -178,8 +184,7 @@ def test_a_tilted_cups_lip_is_its_rims_lowest_point(tilt_deg):
     angles = np.linspace(0.0, 2 * np.pi, 3600, endpoint=False)
     circle = np.stack([rim[1] * np.cos(angles), rim[1] * np.sin(angles), np.full_like(angles, rim[0])], axis=1)
     for heading, bound in ((0.0, 0.2), (90.0, None), (200.0, None)):  # 0: towards the person
-        lean_axis = np.cross([np.sin(np.deg2rad(heading)), np.cos(np.deg2rad(heading)), 0.0], [0.0, 0.0, -1.0])
-        orientation = p.getQuaternionFromAxisAngle(lean_axis.tolist(), np.deg2rad(tilt_deg))
+        orientation = _leaning_cup(heading, tilt_deg)
         rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
         lowest = circle[np.argmin((circle @ rotation.T)[:, 2])]
         point = lowest_rim_point(orientation, rim, np.array([0.0, 1.0, 0.0]))

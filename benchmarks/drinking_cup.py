@@ -1,14 +1,16 @@
 """Where Drinking's physics time goes: cup and water variants, CPU time and seeded determinism.
 
-``python benchmarks/drinking_cup.py --episodes 2`` builds Drinking (Jaco, the scripted drinker
-pours) in several variants, runs the same seeds in each, interleaved in one process, and prints
-CPU milliseconds per ``stepSimulation`` call, env steps per CPU-second incl. reset, and whether
+``python benchmarks/drinking_cup.py --episodes 2`` builds Drinking (Jaco by default, ``--robot sawyer`` for the
+robot whose lip pour delivers; ``--variants`` picks some) in several variants, runs the same seeds in each,
+interleaved in one process, and prints CPU milliseconds per ``stepSimulation`` call, env steps per CPU-second incl. reset, and whether
 the variant is seeded-deterministic (same seed, same trajectory on a fresh env and on one
 with other episodes behind it; max abs difference of observations and rewards):
 
-- ``today``: the shipped cup, a base plus one fixed link per primitive (14 walls, bottom);
-- ``walls8``: the same with 8 walls;
-- ``compound``: all 15 primitives in one compound shape on the base (no links);
+- ``today``: the shipped cup, a base plus one fixed link per primitive (two rings of 14 walls, bottom);
+- ``cone``: the former tapered cup, one ring of 14 walls (``tools.cup(profile="cone")``);
+- ``today without rolling friction``: today's cup with the reference's rolling friction, 0;
+- ``walls8``: today's with 8 walls per ring;
+- ``compound``: the cone cup's 15 primitives in one compound shape on the base (no links);
 - ``compound rigid``: that compound cup as a rigid (maximal-coordinate) body;
 - ``compound rigid, rigid water``: and the 64 particles rigid bodies too;
 - ``no water``: today's cup with a single particle (the scene's cost without water).
@@ -32,8 +34,9 @@ from humanaware_envs.world import FRAME_SKIP
 
 
 def compound_cup(client: int, rigid: bool) -> int:
-    """Today's cup primitives as one compound shape on a single body."""
-    boxes, bottom = tools.cup_parts()
+    """The one-ring cone cup's primitives as one compound shape on a single body (today's two rings have more
+    parts than a compound shape holds)."""
+    boxes, bottom = tools.cup_parts(profile="cone")
     if len(boxes) + len(bottom) > tools.MAX_PARTS:  # PyBullet's compound arrays crash beyond that
         raise ValueError(f"a compound cup can have at most {tools.MAX_PARTS} parts")
     col = p.createCollisionShapeArray(
@@ -45,6 +48,12 @@ def compound_cup(client: int, rigid: bool) -> int:
         collisionFrameOrientations=[b[2] for b in boxes] + [(0.0, 0.0, 0.0, 1.0)] * len(bottom),
         physicsClientId=client)
     return p.createMultiBody(1.0, col, -1, useMaximalCoordinates=rigid, physicsClientId=client)
+
+
+def _without_rolling_friction(client: int, body: int) -> int:
+    for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+        p.changeDynamics(body, link, rollingFriction=0.0, physicsClientId=client)
+    return body
 
 
 def variant(build_tool: Callable[[int], int] | None = None, rigid_water: bool = False,
@@ -64,6 +73,8 @@ def variant(build_tool: Callable[[int], int] | None = None, rigid_water: bool = 
 
 VARIANTS: dict[str, type[DrinkingEnv]] = {
     "today": DrinkingEnv,
+    "cone": variant(lambda c: tools.cup(c, profile="cone")),
+    "today without rolling friction": variant(lambda c: _without_rolling_friction(c, tools.cup(c))),
     "walls8": variant(lambda c: tools.cup(c, n_walls=8)),
     "compound": variant(lambda c: compound_cup(c, rigid=False)),
     "compound rigid": variant(lambda c: compound_cup(c, rigid=True)),
@@ -72,8 +83,8 @@ VARIANTS: dict[str, type[DrinkingEnv]] = {
 }
 
 
-def _make(cls: type[DrinkingEnv]) -> DrinkingEnv:
-    return cls(robot="jaco", impairment="none", terminate_on_success=False)
+def _make(cls: type[DrinkingEnv], robot: str) -> DrinkingEnv:
+    return cls(robot=robot, impairment="none", terminate_on_success=False)
 
 
 def episode(env: DrinkingEnv, seed: int, steps: int = EPISODE_STEPS) -> tuple[np.ndarray, float]:
@@ -95,11 +106,14 @@ def episode(env: DrinkingEnv, seed: int, steps: int = EPISODE_STEPS) -> tuple[np
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=2)
+    parser.add_argument("--robot", default="jaco", help="jaco (the table's) or sawyer, whose lip pour delivers")
+    parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS))
     args = parser.parse_args()
-    envs = {name: (_make(cls), _make(cls)) for name, cls in VARIANTS.items()}  # (timed, fresh for determinism)
-    cpu = dict.fromkeys(VARIANTS, 0.0)
-    physics = dict.fromkeys(VARIANTS, 0.0)
-    traces: dict[str, list[np.ndarray]] = {name: [] for name in VARIANTS}
+    # (timed, fresh for determinism)
+    envs = {name: (_make(VARIANTS[name], args.robot), _make(VARIANTS[name], args.robot)) for name in args.variants}
+    cpu = dict.fromkeys(envs, 0.0)
+    physics = dict.fromkeys(envs, 0.0)
+    traces: dict[str, list[np.ndarray]] = {name: [] for name in envs}
     for seed in range(args.episodes):
         for name, (env, _) in envs.items():
             with PhysicsClock() as clock:

@@ -12,7 +12,7 @@ episode sums of the five preference features) and a summary line (means ± s.e.m
 Variants of ours: ``faithful`` is today's DrinkingEnv (tapered cup, the reference's grip and tilt
 frame, the face that puts the mouth target just inside it); ``before`` is Drinking before that change
 (straight cup, cup 6 cm ahead of the end effector and spun 90°, default face, the tilt term in the
-wrong frame); ``rigid_water`` is today's with ``water="rigid_when_settled"`` (water at rest in a near-upright
+wrong frame); ``cone`` is today's with the former tapered cup (one cone, no straight top); ``rigid_water`` is today's with ``water="rigid_when_settled"`` (water at rest in a near-upright
 cup held rigid in it). The two simulators' seeds draw different starts: the comparison is of distributions.
 """
 from __future__ import annotations
@@ -57,8 +57,14 @@ class DrinkingBefore(DrinkingEnv):
         return -self.tilt_weight * abs(p.getEulerFromQuaternion(frame)[0] - np.pi / 2)
 
 
+class DrinkingCone(DrinkingEnv):
+    """Drinking with the former tapered cup: one cone from floor to rim, without the reference's straight top."""
+
+    cup_profile = "cone"
+
+
 VARIANTS: dict[str, Callable[..., DrinkingEnv]] = {
-    "faithful": DrinkingEnv, "before": DrinkingBefore,
+    "faithful": DrinkingEnv, "before": DrinkingBefore, "cone": DrinkingCone,
     "rigid_water": partial(DrinkingEnv, water="rigid_when_settled"),  # the faster water model (issue 32 item 4)
 }
 

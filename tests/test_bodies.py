@@ -308,8 +308,36 @@ def test_cup_holds_water(client):
     inside = (np.hypot(rel[:, 0], rel[:, 1]) < tools.CUP_INNER_RADIUS) & (rel[:, 2] > tools.CUP_BOTTOM[2]) \
         & (rel[:, 2] < tools.CUP_TOP[2])
     assert inside.all()
-    with pytest.raises(ValueError, match="at most"):
-        tools.cup(client, n_walls=16)
+
+
+#: the reference cup's mean inner radius (plastic_coffee_cup_vhacd.obj, scale 0.045) at heights of its body
+#: frame, from ray casts out of its axis in 24 directions (benchmarks/cup_outflow.py's docs, issue 32)
+REFERENCE_CUP_RADIUS = {0.015: 0.0305, 0.03: 0.0323, 0.05: 0.0346, 0.07: 0.0371, 0.09: 0.0396, 0.10: 0.0404,
+                        0.11: 0.0405, 0.125: 0.0404}
+#: and its mean outer radius, from ray casts towards its axis
+REFERENCE_CUP_OUTER = {0.05: 0.0392, 0.09: 0.0436, 0.11: 0.0465, 0.125: 0.0479}
+
+
+def _mean_hit_radius(client: int, cup: int, z: float, inwards: bool) -> float:
+    """The mean radius at which rays at height ``z`` in 28 directions meet the cup (from its axis, or towards it)."""
+    ends = np.array([(0.1 * np.cos(a), 0.1 * np.sin(a), z) for a in np.linspace(0, 2 * np.pi, 28, endpoint=False)])
+    axis = np.tile((0.0, 0.0, z), (len(ends), 1))
+    hits = p.rayTestBatch(*((ends, axis) if inwards else (axis, ends)), physicsClientId=client)
+    assert all(hit[0] == cup for hit in hits), z
+    return float(np.mean([0.1 * (1 - hit[2] if inwards else hit[2]) for hit in hits]))
+
+
+def test_the_cups_inner_profile_is_the_references(client):
+    """Ray casts out of the tapered cup's axis find its inner face within 0.5 mm of the reference's, on average
+    over 28 directions: the cone and the straight top that holds the water of a cup turned to 90°; and its outer
+    face within 1.5 mm (the thicker top that keeps the lip off a face the cup presses on)."""
+    cup = tools.cup(client, (0.0, 0.0, 0.0))
+    for z, radius in REFERENCE_CUP_RADIUS.items():
+        assert _mean_hit_radius(client, cup, z, inwards=False) == pytest.approx(radius, abs=5e-4), z
+    for z, radius in REFERENCE_CUP_OUTER.items():
+        assert _mean_hit_radius(client, cup, z, inwards=True) == pytest.approx(radius, abs=1.5e-3), z
+    floor = p.rayTest((0.01, 0.0, 0.1), (0.01, 0.0, -0.05), physicsClientId=client)[0]
+    assert 0.1 - 0.15 * floor[2] == pytest.approx(tools.CUP_FLOOR_Z, abs=1e-4)
 
 
 @pytest.mark.parametrize("name", ["spoon", "cup"])

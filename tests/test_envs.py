@@ -24,6 +24,12 @@ def test_every_task_and_robot_is_registered():
         assert gym.spec(env_id).max_episode_steps == 200
 
 
+#: the ids the API checkers run on: every robot with Feeding and Bed Bathing, and Drinking with one. Drinking's
+#: other robots add no code path (the robot classes are Feeding's, the task DrinkingSawyer's) and cost the
+#: suite about 4 CPU-minutes: every reset settles 64 water particles.
+CHECKED_IDS = [env_id for env_id in ENV_IDS if "/Drinking" not in env_id or env_id.endswith("/DrinkingSawyer-v0")]
+
+
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_gymnasium_checker_and_spaces(env_id):
     env = gym.make(env_id)
@@ -32,11 +38,12 @@ def test_gymnasium_checker_and_spaces(env_id):
     assert env.observation_space["human"].shape == (human_obs,)
     assert env.action_space["robot"].shape == (7,)
     assert env.action_space["human"].shape == (human_act,)
-    check_env(env.unwrapped, skip_render_check=True)
+    if env_id in CHECKED_IDS:
+        check_env(env.unwrapped, skip_render_check=True)
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CHECKED_IDS)
 def test_pettingzoo_parallel_api(env_id):
     env = parallel_env(env_id)
     parallel_api_test(env, num_cycles=5)

@@ -22,20 +22,24 @@ def test_scripted_robot_succeeds_at_feeding_for_most_seeds(robot):
     assert successes >= 4, [r["progress"] for r in results]
 
 
-def _scripted_trace(env, seed: int) -> np.ndarray:
-    """Observations, rewards and progress of one full scripted episode (no early end)."""
+def _scripted_trace(env, seed: int, steps: int = EPISODE_STEPS) -> np.ndarray:
+    """Observations, rewards and progress of the first ``steps`` of a scripted episode (no early end)."""
     base = env.unwrapped
     obs, _ = base.reset(seed=seed)
     robot = scripted_robot(base)
     rows = []
-    for _ in range(EPISODE_STEPS):
+    for _ in range(steps):
         obs, reward, _, _, info = base.step(robot())
         rows.append(np.concatenate([obs["robot"], obs["human"], [reward, info["human_reward"], info["task_progress"]]]))
     return np.array(rows)
 
 
+POUR_STEPS = 140  # seed 2's lip pour is over by then (its water is out by step 125, its cup at 110° by 130)
+
+
 def _pour(history: int | None) -> tuple[np.ndarray, int, int]:
-    """Sawyer's scripted pour of seed 2 on an env that first ran 20 steps of seeded random actions (or none).
+    """Sawyer's scripted pour of seed 2 (its first ``POUR_STEPS``) on an env that first ran 20 steps of seeded
+    random actions (or none).
 
     Returns the trace, the particles that reached the mouth and those spilled. Sawyer: the lip pour delivers
     there (on DrinkingJaco it mostly does not reach the mouth, see docs/environments.md).
@@ -46,7 +50,7 @@ def _pour(history: int | None) -> tuple[np.ndarray, int, int]:
         env.action_space.seed(history)
         for _ in range(20):  # some history: water moving in the cup
             env.step(env.action_space.sample())
-    trace = _scripted_trace(env, 2)
+    trace = _scripted_trace(env, 2, POUR_STEPS)
     particles = env.unwrapped.particles
     in_mouth, spilled = particles.in_mouth, int(particles.count - particles.in_mouth - particles.live.sum())
     env.close()
@@ -140,14 +144,37 @@ def test_the_committed_lip_pours_give_the_fidelity_table_in_the_docs(capsys):
     fidelity.summarize(sorted(str(p) for p in (root / "results" / "drinking_fidelity").glob("*.jsonl")))
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     summaries = {line["group"]: line for line in lines if "group" in line}
-    ours, reference = summaries["ours faithful"], summaries["reference AG 1.0"]
-    assert (ours["seeds"], reference["seeds"]) == ("0-29 (30)", "0-29 (30)")
-    assert (ours["delivered_share"][0], ours["successes"]) == (0.968, "29 of 30")
+    ours, cone, reference = (summaries[g] for g in ("ours faithful", "ours cone", "reference AG 1.0"))
+    assert (ours["seeds"], cone["seeds"], reference["seeds"]) == ("0-29 (30)",) * 3
+    assert (ours["delivered_share"][0], ours["successes"]) == (0.915, "25 of 30")
+    assert (cone["delivered_share"][0], cone["successes"]) == (0.968, "29 of 30")
     assert (reference["delivered_share"][0], reference["successes"]) == (0.77, "23 of 30")
-    difference = next(line for line in lines if "difference" in line)
-    assert (difference["difference"], difference["welch_95"]) == (12.67, 7.21)
+    differences = {line["delivered, minus the reference's"]: line for line in lines if "difference" in line}
+    assert (differences["ours faithful"]["difference"], differences["ours faithful"]["welch_95"]) == (9.27, 8.09)
+    assert (differences["ours cone"]["difference"], differences["ours cone"]["welch_95"]) == (12.67, 7.21)
     docs = (root / "docs" / "benchmarks.md").read_text()
-    assert "| ours, faithful | 62.0 ± 0.9 (97 %) | 2.0 ± 0.9 | 29 of 30 |" in docs and "+12.7 ± 7.2 particles" in docs
+    assert "| ours, faithful (today's cup) | 58.6 ± 2.1 (92 %) | 5.3 ± 2.1 | 25 of 30 |" in docs
+    assert "| ours, the former cone (`--variant cone`) | 62.0 ± 0.9 (97 %) | 2.0 ± 0.9 | 29 of 30 |" in docs
+    assert "+9.3 ± 8.1 particles" in docs and "the former cone +12.7 ± 7.2" in docs
+
+
+def test_the_committed_tilt_probes_give_the_outflow_table_in_the_docs(capsys):
+    """docs/benchmarks.md, "How the water leaves the cup": recomputed from the probes in results/cup_outflow/."""
+    root = Path(__file__).parents[1]
+    sys.path.insert(0, str(root / "benchmarks"))
+    try:
+        import cup_outflow
+    finally:
+        sys.path.remove(str(root / "benchmarks"))
+    cup_outflow.summarize(sorted(str(p) for p in (root / "results" / "cup_outflow").glob("*.jsonl")))
+    rows = {row["group"]: row for row in map(json.loads, capsys.readouterr().out.splitlines())}
+    docs = (root / "docs" / "benchmarks.md").read_text()
+    for group, label in (("reference AG 1.0", "reference (AG 1.0)"), ("ours faithful", "ours, faithful"),
+                         ("ours cone", "ours, the former cone")):
+        row = rows[f"{group} 1.0°/step"]
+        cells = [f"{row[key][0]:.1f} ± {row[key][1]:.1f}" for key in ("tilt_10pc_out", "tilt_50pc_out",
+                                                                        "tilt_90pc_out", "left_at_90", "left_at_95")]
+        assert f"| {label} | {row['seeds']} | " + " | ".join(cells) + " |" in docs, (label, cells)
 
 
 def _leaning_cup(heading_deg: float, tilt_deg: float) -> tuple[float, ...]:

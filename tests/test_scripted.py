@@ -177,6 +177,17 @@ def test_the_committed_tilt_probes_give_the_outflow_table_in_the_docs(capsys):
         assert f"| {label} | {row['seeds']} | " + " | ".join(cells) + " |" in docs, (label, cells)
 
 
+def test_the_committed_face_profiles_give_the_table_in_the_docs():
+    """docs/benchmarks.md, "its face has a nose": the mid-plane rows, from results/face_profile/."""
+    root = Path(__file__).parents[1]
+    docs = (root / "docs" / "benchmarks.md").read_text()
+    for sim, label in (("reference", "reference (AG 1.0)"), ("ours", "ours")):
+        for row in map(json.loads, (root / "results" / "face_profile" / f"{sim}.jsonl").read_text().splitlines()):
+            surface = dict(zip(row["dz_m"], row["face_y_minus_mouth_cm"]["+0.00"]))
+            cells = [f"{surface[dz]:+.1f}".replace("-", "−") for dz in (-0.02, -0.01, 0.0, 0.01, 0.02, 0.03, 0.04, 0.05)]
+            assert f"| {label}, {row['gender']} | " + " | ".join(cells) + " |" in docs, (sim, row["gender"])
+
+
 def _leaning_cup(heading_deg: float, tilt_deg: float) -> tuple[float, ...]:
     """An upright cup's orientation tilted ``tilt_deg``, its top leaning towards the world heading ``heading_deg``
     (0: +y, the person's side; 90: +x)."""

@@ -16,14 +16,13 @@ had left (means ± s.e.m. over the seeds) and the water left at 90°, 95° and 1
 """
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from typing import Any, Callable
 
 import numpy as np
 import pybullet as p
-from drinking_fidelity import VARIANTS, ReferenceCupArm  # benchmarks/ is on the path when run as a script
+from drinking_fidelity import VARIANTS, ReferenceCupArm, parse, side_by_side_parser  # benchmarks/ is on the path
 from humanaware_envs.bodies import tools
 from humanaware_envs.world import FRAME_SKIP
 
@@ -162,19 +161,11 @@ def _mean_sem(values: list[float]) -> list[float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--summarize", nargs="+", metavar="JSONL")
-    parser.add_argument("--sim", choices=["ours", "reference"])
-    parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--first-seed", type=int, default=0)
+    parser = side_by_side_parser(__doc__, seeds=6)
     parser.add_argument("--rate", type=float, default=1.0, help="degrees per env step")
-    parser.add_argument("--variant", default="faithful", choices=sorted(VARIANTS),
-                        help="ours only: drinking_fidelity.py's variants")
-    args = parser.parse_args()
+    args = parse(parser)
     if args.summarize:
         return summarize(args.summarize)
-    if args.sim is None:
-        parser.error("--sim is required (ours or reference) unless --summarize is given")
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         cpu = time.process_time()
         rig = ours_rig(seed, args.variant) if args.sim == "ours" else reference_rig(seed)

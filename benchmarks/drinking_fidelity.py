@@ -192,22 +192,34 @@ def summarize(paths: list[str]) -> None:
                               "welch_95": round(half, 2)}))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def side_by_side_parser(description: str, seeds: int) -> argparse.ArgumentParser:
+    """The options of a script that runs either simulator: ``--summarize``, ``--sim``, ``--variant``, ``--seeds``,
+    ``--first-seed`` (``parse`` checks that ``--sim`` is there unless ``--summarize`` is)."""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--summarize", nargs="+", metavar="JSONL",
                         help="summarize episodes saved from earlier calls (their output) instead of running any")
     parser.add_argument("--sim", choices=["ours", "reference"])
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="faithful", help="ours only")
-    parser.add_argument("--robot", default="sawyer")
-    parser.add_argument("--seeds", type=int, default=6)
+    parser.add_argument("--seeds", type=int, default=seeds)
     parser.add_argument("--first-seed", type=int, default=0)
+    return parser
+
+
+def parse(parser: argparse.ArgumentParser) -> argparse.Namespace:
+    args = parser.parse_args()
+    if args.sim is None and not args.summarize:
+        parser.error("--sim is required (ours or reference) unless --summarize is given")
+    return args
+
+
+def main() -> None:
+    parser = side_by_side_parser(__doc__, seeds=6)
+    parser.add_argument("--robot", default="sawyer")
     parser.add_argument("--policy", choices=["lip", "random"], default="lip",
                         help="ours only: the lip pour, or random arm actions (seeded by the episode's seed)")
-    args = parser.parse_args()
+    args = parse(parser)
     if args.summarize:
         return summarize(args.summarize)
-    if args.sim is None:
-        parser.error("--sim is required (ours or reference) unless --summarize is given")
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     if args.sim == "ours":
         env = VARIANTS[args.variant](robot=args.robot, impairment="none", terminate_on_success=False)

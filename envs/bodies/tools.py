@@ -19,8 +19,8 @@ import pybullet as p
 
 __all__ = ["TOOL_CANONICAL", "UPSTREAM_TO_BODY", "CUP_BOTTOM", "CUP_TOP", "CUP_INNER_RADIUS", "CUP_FLOOR_Z",
            "CUP_RIM_Z", "CUP_FLOOR_RADIUS", "CUP_RIM_RADIUS", "CUP_STRAIGHT_FROM", "CUP_WALL_THICKNESS",
-           "CUP_TOP_WALL_THICKNESS", "CUP_ROLLING_FRICTION", "CUP_PROFILES", "CUP_RIM", "TOOL_CORE", "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK",
-           "WallRing", "spoon", "cup", "cup_wall", "cup_parts", "wiper"]
+           "CUP_TOP_WALL_THICKNESS", "CUP_ROLLING_FRICTION", "CUP_PROFILES", "CUP_RIM", "TOOL_CORE",
+           "SPOON_BOWL_HALF", "WIPER_CLOTH_LINK", "WallRing", "spoon", "cup", "cup_wall", "cup_parts", "wiper"]
 
 TOOL_CANONICAL: dict[str, str] = {
     "spoon": "bowl centred on the body origin, plate top at z +0.0015, opening towards body +z, "
@@ -29,8 +29,7 @@ TOOL_CANONICAL: dict[str, str] = {
     "cup": "the reference mesh's origin, axis along body +z (mesh +y); tapered as the reference's: inner "
            "floor at z 0.0074, rim at z 0.1275, inner radius 0.0293 at the floor widening to 0.0401 at z 0.0975, "
            "straight from there to the rim (14-sided rings, inscribed radii), walls 0.004 thick, 0.007 in the "
-           "straight top. "
-           "Upright: body z = world z. Mass 1 kg.",
+           "straight top. Upright: body z = world z. Mass 1 kg.",
     "wiper": "reference URDF frame: handle box centred 0.01 below the base frame, link 0 'tool' box "
              "0.035 below the base, link 1 'cloth' box a further 0.004 below; the cloth (link 1, "
              "the wiping surface) faces body -z. 0.1 kg per link.",
@@ -60,7 +59,6 @@ CUP_STRAIGHT_FROM = 0.0975  # where the cone meets the straight top
 CUP_FLOOR_RADIUS = CUP_RIM_RADIUS - 0.12 * (CUP_STRAIGHT_FROM - CUP_FLOOR_Z)  # the cone at the floor, 0.0293
 CUP_INNER_RADIUS = 0.045  # the former straight cup (``profile="straight"``), kept for comparisons
 CUP_CONE_RADII = (0.028, 0.042)  # the former tapered cup (``profile="cone"``): one cone from floor to rim
-CUP_CONE_RIM_RADIUS = CUP_CONE_RADII[1]
 CUP_WALL_THICKNESS = 0.004  # the cone's walls and the floor disc (the reference's: 4.0–4.6 mm)
 CUP_TOP_WALL_THICKNESS = 0.007  # the straight top's walls (the reference's: 5.8 mm, 7.4 mm at the rim)
 #: Rolling friction of the tapered cup's surface, which the reference's lacks: it stands in for that surface's
@@ -77,7 +75,7 @@ TOOL_CORE = {"spoon": (0.0, 0.0, -0.0035), "cup": (0.0, 0.0, CUP_FLOOR_Z - 0.002
 #: (the tapered cup's: the middle of the reference rim's top face, radius 0.0404 to 0.0478; ours is 0.0401 to
 #: 0.0471 at the walls' middles, 0.0412 to 0.0483 at their joints)
 CUP_RIM: dict[str, tuple[float, float]] = {"tapered": (CUP_RIM_Z, 0.044),
-                                           "cone": (CUP_RIM_Z, CUP_CONE_RIM_RADIUS + 0.002),
+                                           "cone": (CUP_RIM_Z, CUP_CONE_RADII[1] + 0.002),
                                            "straight": (CUP_TOP[2], CUP_INNER_RADIUS + 0.002)}
 SPOON_BOWL_HALF = (0.016, 0.025)  # half width (x) and half length (y) of the spoon's plate
 WIPER_CLOTH_LINK = 1

@@ -22,8 +22,11 @@ from typing import Any, Callable
 
 import numpy as np
 import pybullet as p
-from drinking_fidelity import VARIANTS, ReferenceCupArm, parse, side_by_side_parser  # benchmarks/ is on the path
+
+# benchmarks/ is on the path when run as a script
+from drinking_fidelity import VARIANTS, ReferenceCupArm, json_rows, mean_sem, parse, side_by_side_parser
 from humanaware_envs.bodies import tools
+from humanaware_envs.tasks.delivery import cup_tilt
 from humanaware_envs.world import FRAME_SKIP
 
 MAX_TILT = 120.0  # degrees
@@ -125,8 +128,7 @@ def _in_body(orn: Any, world_direction: np.ndarray) -> np.ndarray:
 
 def _tilt(orn: Any) -> float:
     """Degrees between the cup's axis and the world's up."""
-    axis = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 2]
-    return float(np.rad2deg(np.arccos(np.clip(axis[2], -1.0, 1.0))))
+    return float(np.rad2deg(cup_tilt(orn)))
 
 
 def crossing(tilts: list[float], left: list[int], share: float, total: int) -> float:
@@ -140,24 +142,17 @@ def crossing(tilts: list[float], left: list[int], share: float, total: int) -> f
 def summarize(paths: list[str]) -> None:
     """Per simulator: tilts at which 10/50/90 % had left, the water left at 90/95/100° (means ± s.e.m.)."""
     groups: dict[str, list[dict[str, Any]]] = {}
-    for path in paths:
-        with open(path) as lines:
-            for row in map(json.loads, filter(str.strip, lines)):
-                groups.setdefault(f"{row['sim']} {row['rate']}°/step", []).append(row)
+    for row in json_rows(paths):
+        groups.setdefault(f"{row['sim']} {row['rate']}°/step", []).append(row)
     for name, rows in groups.items():
         out: dict[str, Any] = {"group": name, "seeds": len(rows)}
         for share in (0.1, 0.5, 0.9):
-            out[f"tilt_{round(share * 100)}pc_out"] = _mean_sem(
-                [crossing(r["tilt"], r["left"], share, r["water"]) for r in rows])
+            out[f"tilt_{round(share * 100)}pc_out"] = mean_sem(
+                [crossing(r["tilt"], r["left"], share, r["water"]) for r in rows], digits=2)
         for angle in (90, 95, 100):
-            out[f"left_at_{angle}"] = _mean_sem([next((n for t, n in zip(r["tilt"], r["left"]) if t >= angle),
-                                                      float("nan")) for r in rows])
+            left = [next((n for t, n in zip(r["tilt"], r["left"]) if t >= angle), float("nan")) for r in rows]
+            out[f"left_at_{angle}"] = mean_sem(left, digits=2)
         print(json.dumps(out))
-
-
-def _mean_sem(values: list[float]) -> list[float]:
-    x = np.asarray(values, dtype=float)
-    return [round(float(np.mean(x)), 2), round(float(np.std(x, ddof=1) / np.sqrt(len(x))), 2)]
 
 
 def main() -> None:

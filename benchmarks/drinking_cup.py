@@ -2,8 +2,8 @@
 
 ``python benchmarks/drinking_cup.py --episodes 2`` builds Drinking (Jaco by default, ``--robot sawyer`` for the
 robot whose lip pour delivers; ``--variants`` picks some) in several variants, runs the same seeds in each,
-interleaved in one process, and prints CPU milliseconds per ``stepSimulation`` call, env steps per CPU-second incl. reset, and whether
-the variant is seeded-deterministic (same seed, same trajectory on a fresh env and on one
+interleaved in one process, and prints CPU milliseconds per ``stepSimulation`` call, env steps per CPU-second
+incl. reset, and whether the variant is seeded-deterministic (same seed, same trajectory on a fresh env and on one
 with other episodes behind it; max abs difference of observations and rewards):
 
 - ``today``: the shipped cup, a base plus one fixed link per primitive (two rings of 14 walls, bottom);
@@ -50,12 +50,6 @@ def compound_cup(client: int, rigid: bool) -> int:
     return p.createMultiBody(1.0, col, -1, useMaximalCoordinates=rigid, physicsClientId=client)
 
 
-def _without_rolling_friction(client: int, body: int) -> int:
-    for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
-        p.changeDynamics(body, link, rollingFriction=0.0, physicsClientId=client)
-    return body
-
-
 def variant(build_tool: Callable[[int], int] | None = None, rigid_water: bool = False,
             per_axis: int | None = None) -> type[DrinkingEnv]:
     """A DrinkingEnv subclass with another tool builder or particle set."""
@@ -74,7 +68,7 @@ def variant(build_tool: Callable[[int], int] | None = None, rigid_water: bool = 
 VARIANTS: dict[str, type[DrinkingEnv]] = {
     "today": DrinkingEnv,
     "cone": variant(lambda c: tools.cup(c, profile="cone")),
-    "today without rolling friction": variant(lambda c: _without_rolling_friction(c, tools.cup(c))),
+    "today without rolling friction": variant(lambda c: tools.cup(c, rolling_friction=0.0)),
     "walls8": variant(lambda c: tools.cup(c, n_walls=8)),
     "compound": variant(lambda c: compound_cup(c, rigid=False)),
     "compound rigid": variant(lambda c: compound_cup(c, rigid=True)),

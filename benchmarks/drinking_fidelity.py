@@ -12,8 +12,8 @@ episode sums of the five preference features) and a summary line (means ± s.e.m
 Variants of ours: ``faithful`` is today's DrinkingEnv (tapered cup, the reference's grip and tilt
 frame, the face that puts the mouth target just inside it); ``before`` is Drinking before that change
 (straight cup, cup 6 cm ahead of the end effector and spun 90°, default face, the tilt term in the
-wrong frame); ``cone`` is today's with the former tapered cup (one cone, no straight top); ``rigid_water`` is today's with ``water="rigid_when_settled"`` (water at rest in a near-upright
-cup held rigid in it). The two simulators' seeds draw different starts: the comparison is of distributions.
+wrong frame); ``cone`` is today's with the former tapered cup (one cone, no straight top); ``rigid_water`` is
+today's with ``water="rigid_when_settled"`` (water at rest in a near-upright cup held rigid in it). The two simulators' seeds draw different starts: the comparison is of distributions.
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ import argparse
 import json
 import time
 from functools import partial
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import pybullet as p
@@ -156,13 +156,24 @@ def reference_episode(robot: str, seed: int) -> dict[str, Any]:
     return row
 
 
+def mean_sem(values: list[float], digits: int = 3) -> list[float | None]:
+    """[mean, standard error of the mean] of ``values``, rounded (no error for a single value)."""
+    x = np.asarray(values, dtype=float)
+    sem = round(float(x.std(ddof=1) / np.sqrt(len(x))), digits) if len(x) > 1 else None
+    return [round(float(x.mean()), digits), sem]
+
+
+def json_rows(paths: list[str]) -> Iterator[dict[str, Any]]:
+    """The rows of files of JSON lines (blank lines skipped)."""
+    for path in paths:
+        with open(path) as lines:
+            yield from map(json.loads, filter(str.strip, lines))
+
+
 def summary(rows: list[dict[str, Any]], total: int = 64) -> dict[str, Any]:
     """Means ± s.e.m. over the episodes, and the delivered share of the water."""
-    def mean_sem(key: str) -> list[float]:
-        x = np.array([r[key] for r in rows], dtype=float)
-        return [round(float(x.mean()), 3), round(float(x.std(ddof=1) / np.sqrt(len(x))), 3) if len(x) > 1 else None]
     keys = [k for k in rows[0] if k not in ("seed", "gender", "success")]
-    out = {k: mean_sem(k) for k in keys}
+    out = {k: mean_sem([r[k] for r in rows]) for k in keys}
     out["delivered_share"] = [round(v / total, 3) if v is not None else None for v in out["delivered"]]
     out["successes"] = f"{sum(r['success'] for r in rows)} of {len(rows)}"
     return {"summary": True, **out}
@@ -174,11 +185,9 @@ def summarize(paths: list[str]) -> None:
     from sb3_humanaware.experiments.results import welch  # our venv only (the reference's has no SB3)
 
     groups: dict[str, list[dict[str, Any]]] = {}
-    for path in paths:
-        with open(path) as lines:
-            for row in map(json.loads, filter(str.strip, lines)):
-                if not row.get("summary"):
-                    groups.setdefault(f"{row.pop('sim')} {row.pop('variant')}", []).append(row)
+    for row in json_rows(paths):
+        if not row.get("summary"):
+            groups.setdefault(f"{row.pop('sim')} {row.pop('variant')}", []).append(row)
     for name, rows in groups.items():
         seeds = sorted(r["seed"] for r in rows)
         if len(set(seeds)) != len(seeds):

@@ -204,14 +204,17 @@ def cup_parts(n_walls: int = 14, profile: str = "tapered") -> tuple[list[tuple],
 
 
 def cup(client: int, pos: Sequence[float] = (0.0, 0.0, 0.0), orn: Sequence[float] = _IDENTITY,
-        n_walls: int = 14, profile: str = "tapered") -> int:
-    """Cup: a floor disc and rings of ``n_walls`` thin boxes, 1 kg (see ``cup_parts``); the tapered cup's surface
-    has ``CUP_ROLLING_FRICTION``."""
+        n_walls: int = 14, profile: str = "tapered", rolling_friction: float | None = None) -> int:
+    """Cup: a floor disc and rings of ``n_walls`` thin boxes, 1 kg (see ``cup_parts``). Its surface's rolling
+    friction is ``rolling_friction``, by default ``CUP_ROLLING_FRICTION`` for the tapered cup and 0 (PyBullet's)
+    for the profiles kept for comparisons."""
     boxes, bottom = cup_parts(n_walls, profile)
     body = _boxes_body(client, 1.0, boxes, CUP_COLOR, pos, orn, cylinders=bottom)
-    if profile == "tapered":
+    if rolling_friction is None:
+        rolling_friction = CUP_ROLLING_FRICTION if profile == "tapered" else 0.0
+    if rolling_friction:
         for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
-            p.changeDynamics(body, link, rollingFriction=CUP_ROLLING_FRICTION, physicsClientId=client)
+            p.changeDynamics(body, link, rollingFriction=rolling_friction, physicsClientId=client)
     return body
 
 

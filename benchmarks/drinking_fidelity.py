@@ -25,6 +25,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 import pybullet as p
+from humanaware_envs.bodies import human as human_body
 from humanaware_envs.bodies import tools
 from humanaware_envs.preferences import PREFERENCE_FEATURES
 from humanaware_envs.registration import EPISODE_STEPS
@@ -63,8 +64,15 @@ class DrinkingCone(DrinkingEnv):
     cup_profile = "cone"
 
 
+class DrinkingNoNose(DrinkingEnv):
+    """Drinking with the face before its nose: the lips and upper face spheres only."""
+
+    def _human_face(self, gender: str) -> human_body.Face:
+        return super()._human_face(gender)[:2]
+
+
 VARIANTS: dict[str, Callable[..., DrinkingEnv]] = {
-    "faithful": DrinkingEnv, "before": DrinkingBefore, "cone": DrinkingCone,
+    "faithful": DrinkingEnv, "before": DrinkingBefore, "cone": DrinkingCone, "no_nose": DrinkingNoNose,
     "rigid_water": partial(DrinkingEnv, water="rigid_when_settled"),  # the faster water model (issue 32 item 4)
 }
 

@@ -1,6 +1,7 @@
 """The face in front of Drinking's mouth target, in each simulator: where a cup pressed on it meets it.
 
     PYTHONPATH=. python benchmarks/face_profile.py --sim ours > ours.jsonl
+    PYTHONPATH=. python benchmarks/face_profile.py --sim ours --variant no_nose > ours_no_nose.jsonl
     AG_SRC=/path/to/assistive-gym ../agvenv/bin/python benchmarks/face_profile.py --sim reference > reference.jsonl
 
 (the reference's Python: ``benchmarks/reference_sim.py``). For each gender: the Drinking env's reset (Sawyer), the
@@ -27,10 +28,10 @@ SEEDS = {"male": 2, "female": 0}  # starts of that gender in ours (the reference
 REFERENCE_MOUTH = {"male": (0.0, -0.11, 0.03), "female": (0.0, -0.1, 0.03)}  # drinking.py's generate_target
 
 
-def ours_face(gender: str) -> tuple[Any, int, int, np.ndarray]:
-    from humanaware_envs.tasks.delivery import DrinkingEnv
+def ours_face(gender: str, variant: str = "faithful") -> tuple[Any, int, int, np.ndarray]:
+    from drinking_fidelity import VARIANTS  # benchmarks/ is on the path
 
-    env = DrinkingEnv(robot="sawyer", impairment="none", terminate_on_success=False)
+    env = VARIANTS[variant](robot="sawyer", impairment="none", terminate_on_success=False)
     env.reset(seed=SEEDS[gender])
     if env.human.gender != gender:
         raise SystemExit(f"seed {SEEDS[gender]} draws a {env.human.gender} person, not {gender}")
@@ -77,11 +78,14 @@ def profile(client: int, body: int, mouth: np.ndarray) -> dict[str, list[float]]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sim", choices=["ours", "reference"], required=True)
+    parser.add_argument("--variant", default="faithful", help="ours only: a variant of drinking_fidelity.py")
     args = parser.parse_args()
     for gender in SEEDS:
-        env, client, body, mouth = (ours_face if args.sim == "ours" else reference_face)(gender)
-        print(json.dumps({"sim": args.sim, "gender": gender, "dz_m": DZ, "mouth": np.round(mouth, 4).tolist(),
-                          "face_y_minus_mouth_cm": profile(client, body, mouth)}), flush=True)
+        env, client, body, mouth = ours_face(gender, args.variant) if args.sim == "ours" else reference_face(gender)
+        variant = {"variant": args.variant} if args.sim == "ours" else {}
+        print(json.dumps({"sim": args.sim, **variant, "gender": gender, "dz_m": DZ,
+                          "mouth": np.round(mouth, 4).tolist(), "face_y_minus_mouth_cm": profile(client, body, mouth)}),
+              flush=True)
         env.close()
 
 

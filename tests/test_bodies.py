@@ -46,14 +46,15 @@ def _positions(client: int, bodies: list[int]) -> np.ndarray:
 
 def test_structure_and_axes(client):
     h = H.Human(client, "male", H.HEAD_JOINTS)
-    assert p.getNumJoints(h.body, physicsClientId=client) == H.NUM_LINKS == 44
+    assert p.getNumJoints(h.body, physicsClientId=client) == h.num_links == 44
     info = {j: p.getJointInfo(h.body, j, physicsClientId=client) for j in (3, 4, 5, 20, 24, 31)}
     assert info[24][2] == p.JOINT_FIXED
     assert all(info[j][2] == p.JOINT_REVOLUTE for j in (3, 4, 5, 20, 31))
     assert info[3][13] == (0.0, 1.0, 0.0) and info[4][13] == (1.0, 0.0, 0.0) and info[20][13] == (1.0, 0.0, 0.0)
     parents = {j: p.getJointInfo(h.body, j, physicsClientId=client)[16] for j in (0, 3, 10, 20, 24, 28, 35, 41)}
     assert parents == {0: -1, 3: 2, 10: -1, 20: -1, 24: -1, 28: 27, 35: 27, 41: 40}
-    for link in H.FACE_LINKS:  # after the 42 joints, on fixed joints to the head
+    assert h.face_links == (42, 43)
+    for link in h.face_links:  # after the 42 joints, on fixed joints to the head
         info = p.getJointInfo(h.body, link, physicsClientId=client)
         assert info[2] == p.JOINT_FIXED and info[16] == H.HEAD
 
@@ -62,18 +63,18 @@ def test_structure_and_axes(client):
 def test_one_primitive_per_link_and_the_head_keeps_its_mass(client, gender):
     spec = H.SPECS[gender]
     h = H.Human(client, gender, H.HEAD_JOINTS)
-    counts = [len(p.getCollisionShapeData(h.body, link, physicsClientId=client)) for link in range(-1, H.NUM_LINKS)]
+    counts = [len(p.getCollisionShapeData(h.body, link, physicsClientId=client)) for link in range(-1, h.num_links)]
     assert max(counts) == 1
-    assert all(counts[link + 1] == 1 for link in H.HEAD_LINKS)
+    assert all(counts[link + 1] == 1 for link in h.head_links)
     head = p.getDynamicsInfo(h.body, H.HEAD, physicsClientId=client)
     assert head[0] == pytest.approx(H.MASS_FRACTIONS[H.HEAD] * spec.mass)
-    assert [p.getDynamicsInfo(h.body, link, physicsClientId=client)[0] for link in H.FACE_LINKS] == [0.0, 0.0]
+    assert [p.getDynamicsInfo(h.body, link, physicsClientId=client)[0] for link in h.face_links] == [0.0, 0.0]
     # the inertia of the three-primitive head: a box filling cranium and face (Bullet's compound rule)
     lo = np.array([-spec.cranium[0], -(spec.cranium[0] + spec.cranium[1] / 2), spec.face[0][1][2] - spec.face[0][0]])
     hi = np.array([spec.cranium[0], spec.cranium[0] + spec.cranium[1] / 2, spec.cranium[2][2] + spec.cranium[0]])
     lx, ly, lz = (hi - lo) ** 2
     assert head[2] == pytest.approx(np.array([ly + lz, lx + lz, lx + ly]) * head[0] / 12)
-    for link, (radius, centre) in zip(H.FACE_LINKS, spec.face):  # the face spheres, where they were
+    for link, (radius, centre) in zip(h.face_links, spec.face):  # the face spheres, where they were
         pos, orn = h.link_pose(link)
         head_pos, head_orn = h.link_pose(H.HEAD)
         assert pos == pytest.approx(head_pos + np.array(p.getMatrixFromQuaternion(head_orn)).reshape(3, 3) @ centre)
@@ -96,15 +97,15 @@ def test_limit_table_and_scale(client):
 @pytest.mark.parametrize("gender, height", [("male", 1.733), ("female", 1.584)])
 def test_standing_height_and_mass(client, gender, height):
     h = H.Human(client, gender, ALL_JOINTS)
-    boxes = [p.getAABB(h.body, link, physicsClientId=client) for link in range(-1, H.NUM_LINKS)]
+    boxes = [p.getAABB(h.body, link, physicsClientId=client) for link in range(-1, h.num_links)]
     top, bottom = max(b[1][2] for b in boxes), min(b[0][2] for b in boxes)
     assert top - bottom == pytest.approx(height, abs=0.05)
     assert bottom == pytest.approx(0.0, abs=0.01)
-    masses = [p.getDynamicsInfo(h.body, link, physicsClientId=client)[0] for link in range(-1, H.NUM_LINKS)]
+    masses = [p.getDynamicsInfo(h.body, link, physicsClientId=client)[0] for link in range(-1, h.num_links)]
     assert masses[0] == 0.0  # static chest
     assert sum(masses) == pytest.approx(0.9 * H.SPECS[gender].mass)
     head_only = H.Human(client, gender, H.HEAD_JOINTS)
-    total = sum(p.getDynamicsInfo(head_only.body, link, physicsClientId=client)[0] for link in range(H.NUM_LINKS))
+    total = sum(p.getDynamicsInfo(head_only.body, link, physicsClientId=client)[0] for link in range(h.num_links))
     assert total == pytest.approx(0.08 * H.SPECS[gender].mass)  # neck + head; the rest is rigid
 
 
@@ -114,7 +115,7 @@ def test_mouth_outside_face_and_cheek_inside(client, gender):
     h = H.Human(client, gender, H.HEAD_JOINTS, spec.wheelchair_base)
     h.set_pose({20: 0.1, 21: 0.3, 22: -0.2, 23: 0.4})
     particle = _particles(client, h.mouth_position(), [(0, 0, 0)])[0]
-    gap = min(_closest(client, particle, h.body, linkIndexB=link) for link in H.HEAD_LINKS) + 0.005  # to the face
+    gap = min(_closest(client, particle, h.body, linkIndexB=link) for link in h.head_links) + 0.005  # to the face
     assert 0.01 <= gap <= 0.02
     assert _closest(client, particle, h.body) > 0.0
     r, centre = spec.face[0]
@@ -123,7 +124,7 @@ def test_mouth_outside_face_and_cheek_inside(client, gender):
     rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
     cheek = pos + rot @ (np.array(centre) + (r + 0.004) * direction)
     p.resetBasePositionAndOrientation(particle, cheek, (0, 0, 0, 1), physicsClientId=client)
-    assert _closest(client, particle, h.body, linkIndexB=H.FACE_LINKS[0]) < 0.0
+    assert _closest(client, particle, h.body, linkIndexB=h.face_links[0]) < 0.0
 
 
 def test_face_links_move_and_collide_with_the_head(client):
@@ -134,13 +135,13 @@ def test_face_links_move_and_collide_with_the_head(client):
     ball = p.createCollisionShape(p.GEOM_SPHERE, radius=0.02, physicsClientId=client)
     for joints, head_moves in ((H.HEAD_JOINTS, True), (H.RIGHT_ARM_JOINTS, False)):
         h = H.Human(client, "male", joints, spec.wheelchair_base)
-        face, (head, _) = h.link_pose(H.FACE_LINKS[0])[0], h.link_pose(H.HEAD)
+        face, (head, _) = h.link_pose(h.face_links[0])[0], h.link_pose(H.HEAD)
         crown = head + (0.0, 0.0, spec.cranium[2][2] + spec.cranium[0])
         walls = [p.createMultiBody(0.0, box, -1, pos, physicsClientId=client)  # static, 2 mm deep
                  for pos in (face + (0.0, -radius - 0.018, 0.0), crown + (0.0, 0.0, 0.018))]
         p.performCollisionDetection(physicsClientId=client)
         touched = [{cp[4] for cp in p.getContactPoints(w, h.body, physicsClientId=client)} for w in walls]
-        assert touched == [{H.FACE_LINKS[0]}, {H.HEAD}] or touched == [set(), set()]
+        assert touched == [{h.face_links[0]}, {H.HEAD}] or touched == [set(), set()]
         for wall in walls:
             p.removeBody(wall, physicsClientId=client)
         side = np.array([0.8, -0.6, 0.0])  # towards the person's left cheek
@@ -152,7 +153,7 @@ def test_face_links_move_and_collide_with_the_head(client):
             p.applyExternalForce(pusher, -1, -20 * side, pos, p.WORLD_FRAME, physicsClientId=client)
             p.stepSimulation(physicsClientId=client)
             touched |= {cp[4] for cp in p.getContactPoints(pusher, h.body, physicsClientId=client)}
-        assert H.FACE_LINKS[0] in touched and touched <= set(H.HEAD_LINKS)
+        assert h.face_links[0] in touched and touched <= set(h.head_links)
         assert (np.abs(h.joint_angles(H.HEAD_JOINTS) - q0).max() > 0.01) == head_moves
         for body in (h.body, pusher):
             p.removeBody(body, physicsClientId=client)
@@ -189,10 +190,10 @@ def test_bad_controllable_set(client):
     with pytest.raises(ValueError, match="fixed waist"):
         H.Human(client, "male", [24])
     with pytest.raises(ValueError, match="not revolute"):
-        H.Human(client, "male", [H.FACE_LINKS[0]])
+        H.Human(client, "male", [H.FIRST_FACE_LINK])
     h = H.Human(client, "male", H.HEAD_JOINTS)
     with pytest.raises(ValueError, match="not a revolute joint"):
-        h.set_pose({H.FACE_LINKS[0]: 0.0})
+        h.set_pose({H.FIRST_FACE_LINK: 0.0})
 
 
 def test_set_pose_and_clamp_to_limits(client):
@@ -213,17 +214,16 @@ def test_set_pose_and_clamp_to_limits(client):
 
 def test_self_collision_pairs(client):
     def expected(a: int, b: int) -> bool:
-        a, b = (H.HEAD if link in H.FACE_LINKS else link for link in (a, b))  # the face is part of the head
+        a, b = (H.HEAD if link >= H.FIRST_FACE_LINK else link for link in (a, b))  # the face is part of the head
         return ((3 <= a <= 9 and (b == -1 or b >= 10)) or (13 <= a <= 19 and (b <= 9 or b >= 20))
                 or (28 <= a <= 34 and (b <= 23 or b >= 35)) or (35 <= a <= 41 and (b <= 23 or 28 <= b <= 34)))
-    cls = [H._B] + H._CLASS_OF_JOINT
-    links = range(-1, H.NUM_LINKS)
+    links = range(-1, H.NUM_JOINTS + 2)  # the joints' links and two face links
     for a in links:
         for b in links:
             if a == b:
                 continue
-            ga, ma = H._group_mask(cls[a + 1], static=False)
-            gb, mb = H._group_mask(cls[b + 1], static=False)
+            ga, ma = H._group_mask(H._link_class(a), static=False)
+            gb, mb = H._group_mask(H._link_class(b), static=False)
             assert bool(ga & mb and gb & ma) == (expected(a, b) or expected(b, a)), (a, b)
     h = H.Human(client, "male", ALL_JOINTS)
     p.stepSimulation(physicsClientId=client)

@@ -50,7 +50,7 @@ def test_particle_entering_the_mouth_scores_and_is_not_a_hit(feeding):
 def test_particle_landing_on_the_cheek_is_a_hit(feeding):
     cheek_side = feeding.human.mouth_position() + np.array([0.07, 0.02, 0.02])
     body = _hold_particle(feeding, 0, cheek_side)
-    closest = [pt for link in human_body.HEAD_LINKS
+    closest = [pt for link in feeding.human.head_links
                for pt in p.getClosestPoints(body, feeding.human.body, 0.3, linkIndexB=link, physicsClientId=feeding.client)]
     point = min(closest, key=lambda pt: pt[8])
     on_skin = np.asarray(point[6]) + np.asarray(point[7]) * (PARTICLE_RADIUS - 5e-4)

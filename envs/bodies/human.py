@@ -7,7 +7,8 @@ One primitive per link. In stock PyBullet (3.2.7) a moving link with a compound 
 (several primitives) makes contacts depend on the simulation's history, so a re-run episode after
 a reset drifts (1e-9 … 1e-2). The head has three primitives (cranium capsule, two face spheres):
 the cranium stays on the head link (23) and each face sphere is its own link on a fixed joint to
-the head (``FACE_LINKS`` = 42, 43, after the 42 joints, so joint indices 0–41 are unchanged).
+the head (links 42, 43, … after the 42 joints, so joint indices 0–41 are unchanged; a task's face may
+have more spheres, e.g. Drinking's nose, ``LIPS_FACE``).
 The face links are massless (rather than a share of the head mass): the head link keeps the whole
 head mass at the same centre of mass and, when controllable, the inertia the three-primitive head
 had (Bullet's box inertia of the compound's bounding box, set explicitly), so the head's dynamics
@@ -36,7 +37,7 @@ import numpy as np
 import pybullet as p
 
 __all__ = [
-    "NUM_JOINTS", "NUM_LINKS", "FACE_LINKS", "HEAD_LINKS", "JOINT_NAMES", "JOINT_AXES", "FIXED_JOINT",
+    "NUM_JOINTS", "FIRST_FACE_LINK", "JOINT_NAMES", "JOINT_AXES", "FIXED_JOINT",
     "LIMIT_SCALED",
     "RIGHT_ARM_JOINTS", "LEFT_ARM_JOINTS", "HEAD_JOINTS", "RIGHT_LEG_JOINTS", "LEFT_LEG_JOINTS",
     "BASE", "RIGHT_PECS", "RIGHT_SHOULDER", "RIGHT_ELBOW", "RIGHT_WRIST", "LEFT_PECS", "LEFT_SHOULDER",
@@ -44,7 +45,7 @@ __all__ = [
     "RIGHT_FOOT", "LEFT_THIGH", "LEFT_SHIN", "LEFT_FOOT",
     "HumanSpec", "SPECS", "MASS_FRACTIONS", "BASE_LOWER_DEG", "BASE_UPPER_DEG",
     "SEATED_POSE", "BED_BASE_POS", "BED_BASE_ORN", "PARK_POS", "WIPE_CAPSULES",
-    "build_human", "human_spec", "Human", "arm_surface_targets", "Face", "LIPS_FACE",
+    "build_human", "human_spec", "face_links", "Human", "arm_surface_targets", "Face", "LIPS_FACE",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -53,10 +54,9 @@ __all__ = [
 
 #: joints of the person (0..41): the revolute joints and the fixed waist joint of the reference
 NUM_JOINTS = 42
-#: face spheres, each a massless link on a fixed joint to the head (one primitive per link)
-FACE_LINKS = (42, 43)
-#: links of the multibody (``p.getNumJoints``): the 42 joints' links and the face links
-NUM_LINKS = NUM_JOINTS + len(FACE_LINKS)
+#: the first face sphere's link: each sphere is a massless link on a fixed joint to the head (one primitive
+#: per link), numbered after the 42 joints' links (``Human.face_links``, ``Human.num_links``)
+FIRST_FACE_LINK = NUM_JOINTS
 FIXED_JOINT = 24  # the waist joint; every other joint is single-axis revolute
 
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
@@ -88,8 +88,6 @@ LEFT_PECS, LEFT_SHOULDER, LEFT_ELBOW, LEFT_WRIST = 12, 15, 17, 19
 NECK, HEAD, WAIST, HIPS = 20, 23, 24, 27
 RIGHT_THIGH, RIGHT_SHIN, RIGHT_FOOT = 30, 31, 34
 LEFT_THIGH, LEFT_SHIN, LEFT_FOOT = 37, 38, 41
-#: every link of the rigid head: cranium (the head link) and face spheres
-HEAD_LINKS = (HEAD,) + FACE_LINKS
 
 _PARENTS: tuple[int, ...] = (
     (-1, 0, 1, 2, 3, 4, 5, 6, 7, 8)            # right arm, from the chest
@@ -207,11 +205,14 @@ SPECS: dict[str, HumanSpec] = {
 #: mouth height (ray casts in Assistive Gym 1.0), so its mouth target (``mouth_offset``) is 3.1 / 1.5 mm
 #: inside the head. The default lower face sphere sits lower and further back, leaving the target
 #: 1.5-1.6 cm in front of the face. Here it is centred at mouth height, its front at the mesh's surface;
-#: the upper face sphere is the default one. (Drinking uses it: its water pools at the lips.)
+#: the upper face sphere is the default one, and a third sphere is the nose: the reference's stands
+#: 0.8-1.8 cm in front of the mouth target from 2 to 5 cm above it and is gone 3 cm to either side
+#: (``benchmarks/face_profile.py``), where a cup tilted towards the face meets it with its upper rim.
+#: (Drinking uses this face: its water pools at the lips, and the nose holds the cup's lip off them.)
 Face = tuple[tuple[float, tuple[float, float, float]], ...]
 LIPS_FACE: dict[str, Face] = {
-    "male": ((0.050, (0.0, -0.1131 + 0.050, 0.03)), SPECS["male"].face[1]),
-    "female": ((0.046, (0.0, -0.1015 + 0.046, 0.03)), SPECS["female"].face[1]),
+    "male": ((0.050, (0.0, -0.1131 + 0.050, 0.03)), SPECS["male"].face[1], (0.020, (0.0, -0.107, 0.065))),
+    "female": ((0.046, (0.0, -0.1015 + 0.046, 0.03)), SPECS["female"].face[1], (0.017, (0.0, -0.096, 0.055))),
 }
 
 # --------------------------------------------------------------------------------------------
@@ -239,9 +240,8 @@ _IDENTITY = (0.0, 0.0, 0.0, 1.0)
 # --------------------------------------------------------------------------------------------
 
 _B, _RP, _RA, _LP, _LA, _H, _W, _RL, _LL = range(9)
-#: body-part class of every link 0..NUM_LINKS-1 (the face links belong to the head)
-_CLASS_OF_JOINT = ([_RP] * 3 + [_RA] * 7 + [_LP] * 3 + [_LA] * 7 + [_H] * 4 + [_W] * 4 + [_RL] * 7 + [_LL] * 7
-                   + [_H] * len(FACE_LINKS))
+#: body-part class of every joint's link 0..41; the face links (42, …) belong to the head
+_CLASS_OF_JOINT = [_RP] * 3 + [_RA] * 7 + [_LP] * 3 + [_LA] * 7 + [_H] * 4 + [_W] * 4 + [_RL] * 7 + [_LL] * 7
 _SELF_PAIRS = {
     _RA: {_B, _LP, _LA, _H, _W, _RL, _LL},  # right arm 3-9 vs base and 10-41
     _LA: {_B, _RP, _RA, _H, _W, _RL, _LL},  # left arm 13-19 vs base..9 and 20-41
@@ -249,6 +249,11 @@ _SELF_PAIRS = {
     _LL: {_B, _RP, _RA, _LP, _LA, _H, _RL},  # left leg vs base..23 and 28-34
 }
 _DEFAULT_FILTER, _STATIC_FILTER = 1, 2  # Bullet's groups for other dynamic / static bodies
+
+
+def _link_class(link: int) -> int:
+    """Body-part class of a link (-1: the chest; the face links belong to the head)."""
+    return _B if link == BASE else _H if link >= FIRST_FACE_LINK else _CLASS_OF_JOINT[link]
 
 
 def _collides(a: int, b: int) -> bool:
@@ -279,6 +284,11 @@ def _group_mask(cls: int, static: bool) -> tuple[int, int]:
 _Shape = tuple  # ("capsule", r, L, pos, orn) | ("sphere", r, pos)
 
 
+def face_links(spec: HumanSpec) -> tuple[int, ...]:
+    """The links of the spec's face spheres, in the order of ``spec.face``."""
+    return tuple(range(FIRST_FACE_LINK, FIRST_FACE_LINK + len(spec.face)))
+
+
 def _head_shapes(spec: HumanSpec) -> list[_Shape]:
     """The head's primitives in the head link frame: cranium, then the face spheres."""
     return ([("capsule", spec.cranium[0], spec.cranium[1], spec.cranium[2], _ALONG_Y)]
@@ -294,7 +304,7 @@ def _link_shapes(spec: HumanSpec) -> dict[int, list[_Shape]]:
         NECK: [("capsule", s.neck[0], s.neck[1], (0, 0, s.neck[2]), _IDENTITY)],
         HEAD: head[:1],
         # each face link's frame is its sphere's centre (``_joint_positions``)
-        **{link: [("sphere", sh[1], (0, 0, 0))] for link, sh in zip(FACE_LINKS, head[1:])},
+        **{link: [("sphere", sh[1], (0, 0, 0))] for link, sh in zip(face_links(s), head[1:])},
         WAIST: [("capsule", *s.waist, (0, 0, 0), _ALONG_X)],
         HIPS: [("capsule", s.hips[0], s.hips[1], (0, 0, s.hips[2]), _ALONG_X)],
     }
@@ -311,9 +321,9 @@ def _link_shapes(spec: HumanSpec) -> dict[int, list[_Shape]]:
 
 
 def _joint_positions(spec: HumanSpec) -> list[tuple[float, float, float]]:
-    """Joint (link frame) position of every link (0..NUM_LINKS-1) relative to its parent."""
+    """Joint (link frame) position of every link (the joints' and the face's) relative to its parent."""
     s = spec
-    pos = [(0.0, 0.0, 0.0)] * NUM_LINKS
+    pos = [(0.0, 0.0, 0.0)] * (NUM_JOINTS + len(s.face))
     for side, sign in ((0, -1.0), (10, 1.0)):
         pos[side + 0] = (0.0, 0.0, s.pecs_z)
         pos[side + 3] = (sign * s.shoulder_x, 0.0, 0.0)
@@ -327,7 +337,7 @@ def _joint_positions(spec: HumanSpec) -> list[tuple[float, float, float]]:
         pos[hip] = (sign * s.hip_x, 0.0, -s.hip_z)
         pos[hip + 3] = (0.0, 0.0, -s.knee_z)
         pos[hip + 4] = (0.0, 0.0, -s.ankle_z)
-    for link, (_, centre) in zip(FACE_LINKS, s.face):
+    for link, (_, centre) in zip(face_links(s), s.face):
         pos[link] = tuple(float(v) for v in centre)
     return pos
 
@@ -402,16 +412,16 @@ def _is_ancestor(a: int, b: int) -> bool:
     return False
 
 
-def _link_filters(ctrl_set: set[int], fixed_base: bool) -> dict[int, tuple[int, int]]:
-    """Collision group and mask of every link with a shape (the same for both genders)."""
+def _link_filters(spec: HumanSpec, ctrl_set: set[int], fixed_base: bool) -> dict[int, tuple[int, int]]:
+    """Collision group and mask of every link with a shape."""
     def static(j: int) -> bool:
-        rigid_with = HEAD if j in FACE_LINKS else j  # a face link is static iff the head is
+        rigid_with = HEAD if j >= FIRST_FACE_LINK else j  # a face link is static iff the head is
         return not (rigid_with in ctrl_set and MASS_FRACTIONS.get(rigid_with, 0.0) > 0.0)
 
     filters = {BASE: _group_mask(_B, static=fixed_base)}
-    for j in _link_shapes(SPECS["male"]):
+    for j in _link_shapes(spec):
         if j != BASE:
-            filters[j] = _group_mask(_CLASS_OF_JOINT[j], static=static(j))
+            filters[j] = _group_mask(_link_class(j), static=static(j))
     return filters
 
 
@@ -421,13 +431,14 @@ def _apply_filters(client: int, body: int, filters: Mapping[int, tuple[int, int]
 
 
 def human_spec(gender: str, face: Face | None = None) -> HumanSpec:
-    """The gender's spec, with other face spheres if ``face`` is given (as many as ``FACE_LINKS``)."""
+    """The gender's spec, with other face spheres if ``face`` is given (at least one)."""
     if gender not in SPECS:
         raise ValueError(f"unknown gender {gender!r}; allowed: {sorted(SPECS)}")
     if face is None:
         return SPECS[gender]
-    if len(face) != len(FACE_LINKS):
-        raise ValueError(f"a face has {len(FACE_LINKS)} spheres (radius, centre), got {len(face)}")
+    if not face or any(len(sphere) != 2 or len(sphere[1]) != 3 or not sphere[0] > 0.0 for sphere in face):
+        raise ValueError(f"a face is one or more spheres (radius > 0, (x, y, z) centre in the head frame), "
+                         f"got {face!r}")
     return replace(SPECS[gender], face=tuple(face))
 
 
@@ -448,22 +459,23 @@ def build_human(client: int, gender: str, controllable: Sequence[int],
     if base_pos is None:
         base_pos = (0.0, 0.0, spec.spawn_z)
     shapes = {link: _make_shape(client, sh, _SKIN) for link, sh in _link_shapes(spec).items()}
-    masses = [spec.mass * MASS_FRACTIONS.get(j, 0.0) if j in ctrl_set else 0.0 for j in range(NUM_LINKS)]
-    col = [shapes[j][0] if j in shapes else -1 for j in range(NUM_LINKS)]
-    vis = [shapes[j][1] if j in shapes else -1 for j in range(NUM_LINKS)]
-    parents = list(_PARENTS) + [HEAD] * len(FACE_LINKS)
+    num_links, num_face = NUM_JOINTS + len(spec.face), len(spec.face)
+    masses = [spec.mass * MASS_FRACTIONS.get(j, 0.0) if j in ctrl_set else 0.0 for j in range(num_links)]
+    col = [shapes[j][0] if j in shapes else -1 for j in range(num_links)]
+    vis = [shapes[j][1] if j in shapes else -1 for j in range(num_links)]
+    parents = list(_PARENTS) + [HEAD] * num_face
     body = p.createMultiBody(
         baseMass=0.0 if fixed_base else spec.mass * MASS_FRACTIONS[BASE],
         baseCollisionShapeIndex=shapes[BASE][0], baseVisualShapeIndex=shapes[BASE][1],
         basePosition=base_pos, baseOrientation=base_orn,
         linkMasses=masses, linkCollisionShapeIndices=col, linkVisualShapeIndices=vis,
-        linkPositions=_joint_positions(spec), linkOrientations=[_IDENTITY] * NUM_LINKS,
-        linkInertialFramePositions=[(0.0, 0.0, 0.0)] * NUM_LINKS,
-        linkInertialFrameOrientations=[_IDENTITY] * NUM_LINKS,
+        linkPositions=_joint_positions(spec), linkOrientations=[_IDENTITY] * num_links,
+        linkInertialFramePositions=[(0.0, 0.0, 0.0)] * num_links,
+        linkInertialFrameOrientations=[_IDENTITY] * num_links,
         linkParentIndices=[parent + 1 for parent in parents],
         linkJointTypes=[p.JOINT_REVOLUTE if j < NUM_JOINTS and j != FIXED_JOINT else p.JOINT_FIXED
-                        for j in range(NUM_LINKS)],
-        linkJointAxis=list(JOINT_AXES) + [_Z] * len(FACE_LINKS),
+                        for j in range(num_links)],
+        linkJointAxis=list(JOINT_AXES) + [_Z] * num_face,
         # PyBullet numbers links depth-first unless told to keep this order: the face links (children
         # of the head) would take indices 24 and 25 and shift the waist and legs
         flags=p.URDF_USE_SELF_COLLISION | p.URDF_MAINTAIN_LINK_ORDER,
@@ -471,7 +483,7 @@ def build_human(client: int, gender: str, controllable: Sequence[int],
     if masses[HEAD] > 0.0:  # the inertia of the whole (formerly compound) head, not of the cranium alone
         p.changeDynamics(body, HEAD, localInertiaDiagonal=_compound_inertia(masses[HEAD], _head_shapes(spec)),
                          physicsClientId=client)
-    _apply_filters(client, body, _link_filters(ctrl_set, fixed_base))
+    _apply_filters(client, body, _link_filters(spec, ctrl_set, fixed_base))
     # Disable every default velocity motor: they are the drive only for controllable joints (the
     # env's POSITION_CONTROL replaces them), and on zero-mass joints they cost ~15 us each per step.
     revolute = [j for j in range(NUM_JOINTS) if j != FIXED_JOINT]  # the face links' joints are fixed
@@ -499,8 +511,12 @@ class Human:
         self.gender = gender
         self.controllable = _check_controllable(controllable)
         self.body = build_human(client, gender, self.controllable, base_pos, base_orn, face=face)
-        self._filters = _link_filters(set(self.controllable.tolist()), fixed_base=True)
         self.spec = human_spec(gender, face)
+        self._filters = _link_filters(self.spec, set(self.controllable.tolist()), fixed_base=True)
+        #: the face spheres' links; the head's (cranium and face); all links (``p.getNumJoints``)
+        self.face_links = face_links(self.spec)
+        self.head_links = (HEAD,) + self.face_links
+        self.num_links = NUM_JOINTS + len(self.face_links)
         self.base_lower = np.deg2rad(BASE_LOWER_DEG)
         self.base_upper = np.deg2rad(BASE_UPPER_DEG)
         self.limit_scale = 1.0

@@ -86,6 +86,17 @@ def test_the_committed_results_report_is_made_from_the_committed_results(tmp_pat
     assert made and made == committed
 
 
+def test_the_findings_training_table_of_a_finished_pair_is_the_curves_command_s(monkeypatch):
+    """results/fair30/FINDINGS.md's setting1 table, recomputed from the committed episodes.csv of both runs."""
+    root = Path(__file__).parents[1]
+    monkeypatch.chdir(root)
+    fair = _study_script("fair_study")
+    table = fair.STUDY.curves("humanaware/FeedingSawyer-v0", "setting1", 0,
+                              ["human_reward", "task_reward", "penalty_particle_velocity"]).splitlines()
+    findings = (root / "results" / "fair30" / "FINDINGS.md").read_text()
+    assert len(table) == 13 and all(line in findings for line in table[:2] + table[3:])
+
+
 def test_every_arm_of_the_fair_study_trains_the_same_ppo_with_only_its_own_change():
     fair = _study_script("fair_study")
     study = fair.STUDY

@@ -150,6 +150,34 @@ def test_keep_lists_each_runs_files_and_only_an_unfinished_runs_latest_checkpoin
     assert set(study.kept_paths(study.runs_root / "demo-pilot")) == {p for p in kept if p.is_relative_to(paths[pilot])}
 
 
+def _episodes(folder: Path, starts: dict[int, list[tuple[int, float, float]]]) -> None:
+    """An episodes.csv with one block per start: (timesteps, human_reward, task_reward) per episode."""
+    text = "".join(f'#{{"start_timesteps": {start}}}\ntimesteps,human_reward,task_reward,success\n'
+                   + "".join(f"{t},{h},{task},1.0\n" for t, h, task in rows) for start, rows in starts.items())
+    path = folder / "tb" / "humanaware-FeedingSawyer-v0" / "PPO_1" / "episodes.csv"
+    path.parent.mkdir(parents=True)
+    path.write_text(text)
+
+
+def test_curves_put_each_arms_training_episodes_side_by_side_per_bin(tmp_path, capsys):
+    study = _study(tmp_path)
+    _episodes(_started(study, Run("ppo", ENV, "setting1", 0)),
+              {0: [(400, 1.0, 2.0), (1000, 3.0, 4.0), (1500, 9.0, 9.0)],  # 1500: after the resumed checkpoint
+               1000: [(1400, 5.0, 6.0), (2100, 7.0, 8.0)]})
+    _episodes(_started(study, Run("ours", ENV, "setting1", 0)), {0: [(900, 2.0, 1.0)]})
+    table = study.curves(ENV, "setting1", 0, ["human_reward", "task_reward"], bin_steps=1000).splitlines()
+    assert table[0] == ("| steps (episodes: ppo / ours) | ppo human_reward | ours human_reward | ppo task_reward "
+                        "| ours task_reward |")
+    assert table[2:] == ["| 0–1k (2 / 1) | 2.0 | 2.0 | 3.0 | 1.0 |",  # the discarded episode at 1500 dropped
+                         "| 1–2k (1 / 0) | 5.0 | – | 6.0 | – |", "| 2–2k (1 / 0) | 7.0 | – | 8.0 | – |"]
+    with pytest.raises(ValueError, match="unknown metrics \\['reward'\\]; allowed: .*human_reward"):
+        study.curves(ENV, "setting1", 0, ["reward"])
+    with pytest.raises(FileNotFoundError, match="no run of demo on .*seed 1 has started"):
+        study.curves(ENV, "setting1", 1, ["human_reward"])
+    assert study.main(["curves", "--setting", "setting1", "--seed", "0", "--bin", "1000"]) is None
+    assert capsys.readouterr().out.splitlines()[2] == "| 0–1k (2 / 1) | 2.0 | 2.0 | 3.0 | 1.0 |"
+
+
 def test_the_command_line_prints_the_plan_and_the_next_commands(tmp_path, capsys):
     study = _study(tmp_path)
     study.main(["plan"])

@@ -6,12 +6,13 @@ run's co-trained person, ``eval.json``, and again with one common person) and it
 they are to run. Its runs train in ``studies/<name>/`` (resumable from their latest checkpoint by the same command)
 and, once evaluated, are collected into ``results/<name>/`` (:mod:`sb3_humanaware.experiments.results`), from
 which the report is made alone. A study script (``benchmarks/fair_study.py``) defines one and hands its command
-line to :meth:`Study.main`: ``plan``, ``run``, ``next``, ``keep``, ``report``.
+line to :meth:`Study.main`: ``plan``, ``run``, ``next``, ``work``, ``curves``, ``keep``, ``report``.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -22,11 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import numpy as np
 from humanaware_envs.preferences import PREFERENCE_SETTINGS
 
 from sb3_humanaware.common.files import write_atomically
 from sb3_humanaware.experiments import results
-from sb3_humanaware.experiments.evaluation import markdown_table
+from sb3_humanaware.experiments.evaluation import COLUMNS, markdown_table
 from sb3_humanaware.experiments.exits import explained
 from sb3_humanaware.experiments.locks import held
 from sb3_humanaware.experiments.runs import (
@@ -38,6 +40,7 @@ from sb3_humanaware.experiments.runs import (
     latest_checkpoint,
     train_run,
     trained_steps,
+    training_episodes,
 )
 
 
@@ -265,6 +268,37 @@ class Study:
             [[*key, ", ".join(cell["done"]) or "–", ", ".join(cell["open"]) or "–", ", ".join(cell["to start"]) or "–"]
              for key, cell in rows.items()])
 
+    def curves(self, env: str, setting: str, seed: int, metrics: list[str], bin_steps: int = 100_000,
+               budget: int | None = None) -> str:
+        """A Markdown table of the training episodes of each arm's run on ``env``, ``setting`` and ``seed`` that
+        has started (done, training or paused), side by side: per bin of ``bin_steps`` steps, each run's episode
+        count and its means of ``metrics`` (columns of ``episodes.csv``). Each run trains with its own co-trained
+        person, so this is the direction of training, not an evaluation."""
+        runs = {arm: self.spec(arm, env, setting, seed, budget) for arm in self.arms}
+        episodes = {arm: training_episodes(spec.folder(self.runs_root / self.study_of(spec)))
+                    for arm, spec in runs.items() if (spec.folder(self.runs_root / self.study_of(spec))
+                                                      / "run.json").is_file()}
+        if not episodes:
+            raise FileNotFoundError(f"no run of {self.name} on {env}, {setting}, seed {seed} has started")
+        columns = {key for key, _ in COLUMNS} | {"success"}
+        unknown = sorted(set(metrics) - columns)
+        if unknown:
+            raise ValueError(f"unknown metrics {unknown}; allowed: the columns of episodes.csv, "
+                             f"{', '.join(sorted(columns))}")
+        ends = sorted({math.ceil(row["timesteps"] / bin_steps) * bin_steps for rows in episodes.values() for row in rows})
+        header = ["steps (episodes: " + " / ".join(episodes) + ")"] + [f"{arm} {metric}" for metric in metrics
+                                                                        for arm in episodes]
+        last = max(row["timesteps"] for rows in episodes.values() for row in rows)
+        lines = []
+        for end in ends:
+            bins = {arm: [row for row in rows if end - bin_steps < row["timesteps"] <= end]
+                    for arm, rows in episodes.items()}
+            label = f"{(end - bin_steps) // 1000}–{int(min(end, last)) // 1000}k"
+            cells = [f"{np.mean([row[metric] for row in bins[arm]]):.1f}" if bins[arm] else "–"
+                     for metric in metrics for arm in episodes]
+            lines.append([f"{label} ({' / '.join(str(len(rows)) for rows in bins.values())})", *cells])
+        return markdown_table(header, lines)
+
     def kept_paths(self, runs: Path | None = None) -> list[Path]:
         """What a session commits of each run under ``runs`` (default the study's and its pilot's; studies/README.md):
         its files, TensorBoard, the zoo's logs and final model, and, while it is unfinished, its latest checkpoint
@@ -321,6 +355,15 @@ class Study:
                           help="stop the runs (each with a checkpoint) after this many hours, e.g. before a session ends")
         work.add_argument("--logs", type=Path, default=Path("logs") / self.name, help="each run's output (default "
                           f"logs/{self.name})")
+        curves = commands.add_parser("curves", help="the training episodes of each arm's run on one env, setting and "
+                                     "seed, per bin of steps, side by side (not an evaluation)")
+        curves.add_argument("--env", choices=list(self.budgets), default=next(iter(self.budgets)))
+        curves.add_argument("--setting", required=True, choices=sorted(PREFERENCE_SETTINGS))
+        curves.add_argument("--seed", type=int, required=True)
+        curves.add_argument("--budget", type=int, default=None, help="the pilot's runs of this budget instead")
+        curves.add_argument("--bin", type=int, default=100_000, help="steps per row (default 100000)")
+        curves.add_argument("--metrics", nargs="+", default=["human_reward", "task_reward"],
+                            help="columns of the runs' episodes.csv (default human_reward task_reward)")
         roots = " and ".join(str(self.runs_root / name) for name in (self.name, self.pilot) if name)
         keep = commands.add_parser("keep", help=f"the paths to commit of every run in {roots}")
         keep.add_argument("--runs", type=Path, default=None, help="another runs' root instead")
@@ -346,6 +389,8 @@ class Study:
                                  args.logs, environment=environment, hours=args.hours)
             elif args.command == "keep":
                 print("\n".join(str(path) for path in self.kept_paths(args.runs)))
+            elif args.command == "curves":
+                print(self.curves(args.env, args.setting, args.seed, args.metrics, args.bin, args.budget))
             elif args.command == "run":
                 print(f"collected: {self.run(args.arm, args.env, args.setting, args.seed, args.budget, args.progress)}")
             else:

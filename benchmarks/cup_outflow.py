@@ -12,7 +12,9 @@ the constraint's goal moved before each, the env's own gravity) up to ``MAX_TILT
 lip pour (``drinking_fidelity.py``) tilts 1° per step, as the default here. Printed: one JSON line per seed with
 the tilt (degrees from upright) and the particles left in the cup (below its rim plane and within 5 cm of its
 axis) at every step; ``--summarize`` gives, per simulator, the tilt at which 10 %, 50 % and 90 % of the water
-had left (means ± s.e.m. over the seeds) and the water left at 90°, 95° and 100°.
+had left (means ± s.e.m. over the seeds) and the water left at 90°, 95°, 100° and 110°. ``--heading`` turns
+the cup towards another direction (degrees about the vertical from the person's), so that other pieces of a
+meshed cup lie underneath.
 """
 from __future__ import annotations
 
@@ -89,11 +91,12 @@ def take_cup(rig: Rig) -> int:
     return hold
 
 
-def turn(rig: Rig, rate: float) -> dict[str, list[float]]:
-    """Turn the cup about its lip at ``rate`` degrees per env step; the tilt and water left at each step."""
+def turn(rig: Rig, rate: float, heading: float = 0.0) -> dict[str, list[float]]:
+    """Turn the cup about its lip at ``rate`` degrees per env step, towards the person (-y) or ``heading`` degrees
+    from there about the vertical (other pieces of a meshed cup underneath); the tilt and water left at each step."""
     c = rig.client
     hold = take_cup(rig)
-    towards = np.array([0.0, -1.0, 0.0])
+    towards = np.array([np.sin(np.deg2rad(heading)), -np.cos(np.deg2rad(heading)), 0.0])
     height, radius = tools.CUP_RIM["tapered"]  # the reference's rim (and ours since the straight top)
     lip = np.asarray(p.multiplyTransforms(rig.pos, rig.orn, height * np.array([0, 0, 1.0]) + radius * _in_body(
         rig.orn, towards), (0, 0, 0, 1))[0])
@@ -143,13 +146,14 @@ def summarize(paths: list[str]) -> None:
     """Per simulator: tilts at which 10/50/90 % had left, the water left at 90/95/100° (means ± s.e.m.)."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for row in json_rows(paths):
-        groups.setdefault(f"{row['sim']} {row['rate']}°/step", []).append(row)
+        heading = f", heading {row['heading']:g}°" if row.get("heading") else ""
+        groups.setdefault(f"{row['sim']} {row['rate']}°/step{heading}", []).append(row)
     for name, rows in groups.items():
         out: dict[str, Any] = {"group": name, "seeds": len(rows)}
         for share in (0.1, 0.5, 0.9):
             out[f"tilt_{round(share * 100)}pc_out"] = mean_sem(
                 [crossing(r["tilt"], r["left"], share, r["water"]) for r in rows], digits=2)
-        for angle in (90, 95, 100):
+        for angle in (90, 95, 100, 110):
             left = [next((n for t, n in zip(r["tilt"], r["left"]) if t >= angle), float("nan")) for r in rows]
             out[f"left_at_{angle}"] = mean_sem(left, digits=2)
         print(json.dumps(out))
@@ -158,16 +162,19 @@ def summarize(paths: list[str]) -> None:
 def main() -> None:
     parser = side_by_side_parser(__doc__, seeds=6)
     parser.add_argument("--rate", type=float, default=1.0, help="degrees per env step")
+    parser.add_argument("--heading", type=float, default=0.0,
+                        help="turn the cup this many degrees about the vertical away from the person's direction")
     args = parse(parser)
     if args.summarize:
         return summarize(args.summarize)
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         cpu = time.process_time()
         rig = ours_rig(seed, args.variant) if args.sim == "ours" else reference_rig(seed)
-        trace = turn(rig, args.rate)
+        trace = turn(rig, args.rate, args.heading)
         rig.close()
         sim = f"ours {args.variant}" if args.sim == "ours" else "reference AG 1.0"
-        print(json.dumps({"sim": sim, "seed": seed, "rate": args.rate, "water": len(rig.water), **trace,
+        heading = {"heading": args.heading} if args.heading else {}
+        print(json.dumps({"sim": sim, "seed": seed, "rate": args.rate, **heading, "water": len(rig.water), **trace,
                           "cpu_s": round(time.process_time() - cpu, 1)}), flush=True)
 
 

@@ -83,13 +83,23 @@ def random_arm(env: DrinkingEnv, seed: int) -> Callable[[], dict[str, np.ndarray
     return lambda: {"robot": rng.uniform(-1.0, 1.0, 7), "human": np.zeros(env.action_space["human"].shape)}
 
 
-def ours_episode(env: DrinkingEnv, seed: int, policy: str = "lip") -> dict[str, Any]:
+def without_person_contact(client: int, person: int, bodies: list[int]) -> None:
+    """Make ``bodies`` (the cup and its water), every link of each, pass through every link of the person."""
+    for link in range(-1, p.getNumJoints(person, physicsClientId=client)):
+        for body in bodies:
+            for body_link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+                p.setCollisionFilterPair(person, body, link, body_link, 0, physicsClientId=client)
+
+
+def ours_episode(env: DrinkingEnv, seed: int, policy: str = "lip", person_contact: bool = True) -> dict[str, Any]:
     """One episode of ours (the lip pour, or random arm actions): its statistics, env CPU seconds and CPU ms per
-    stepSimulation."""
+    stepSimulation. ``person_contact=False``: the cup and the water pass through the person."""
     from env_speed import PhysicsClock  # benchmarks/ is on the path; it needs SB3, absent from the reference's venv
 
     cpu = time.process_time()
     env.reset(seed=seed)
+    if not person_contact:
+        without_person_contact(env.client, env.human.body, [env.tool, *map(int, env.particles.ids)])
     drinker = ScriptedDrinker(env) if policy == "lip" else random_arm(env, seed)
     task_reward, features, info = 0.0, np.zeros(len(PREFERENCE_FEATURES)), {}
     with PhysicsClock() as clock:  # the episode's stepSimulation calls: FRAME_SKIP per step
@@ -140,20 +150,28 @@ class ReferenceCupArm:
                                         max_iterations=100, use_current_as_rest=True))
 
 
-def reference_episode(robot: str, seed: int) -> dict[str, Any]:
-    """One lip-pour episode of the reference; preference features read from its ``human_preferences``."""
+def reference_episode(robot: str, seed: int, person_contact: bool = True, person: str = "static") -> dict[str, Any]:
+    """One lip-pour episode of the reference; preference features read from its ``human_preferences``.
+    ``person``: the reference's robot-only env (``static``) or its co-optimisation env (``controllable``, the
+    person's head driven by zero actions, as ours is in the lip pour)."""
     import reference_sim  # benchmarks/ is on the path when run as a script
 
     cpu = time.process_time()
-    env = reference_sim.make_env("drinking", robot, gender="random", seed=seed)
+    env = reference_sim.make_env("drinking", robot, gender="random", seed=seed, person=person)
+    still = np.zeros(len(env.human.controllable_joint_indices), dtype=np.float32)
+    if not person_contact:
+        without_person_contact(env.id, env.human.body, [env.tool.body, *(w.body for w in env.waters)])
     pour = LipPour(ReferenceCupArm(env), tools.CUP_RIM["tapered"])  # the reference rim: z 0.1275, r ≈ 0.044
     keys = ("reward_velocity", "reward_force_nontarget", "reward_high_target_forces", "reward_food_hit_human",
             "reward_food_velocities")
     task_reward, features, info = 0.0, np.zeros(len(keys)), {}
     for _ in range(EPISODE_STEPS):
         action = pour().astype(np.float32)
+        both = {"robot": action, "human": still} if env.human.controllable else action
         (_, reward, _, info), seen = reference_sim.locals_at_return(
-            [type(env).human_preferences, type(env).step], lambda: env.step(action))
+            [type(env).human_preferences, type(env).step], lambda: env.step(both))
+        if env.human.controllable:
+            reward, info = reward["robot"], info["robot"]
         task_reward += float(reward) - float(seen["step"]["preferences_score"])
         features += [float(seen["human_preferences"][k]) for k in keys]
     delivered = int(env.task_success)
@@ -179,17 +197,20 @@ def json_rows(paths: list[str]) -> Iterator[dict[str, Any]]:
 
 
 def summary(rows: list[dict[str, Any]], total: int = 64) -> dict[str, Any]:
-    """Means ± s.e.m. over the episodes, and the delivered share of the water."""
+    """Means ± s.e.m. over the episodes, the water still in play at the end (neither delivered nor spilled), and
+    the delivered share of the water."""
     keys = [k for k in rows[0] if k not in ("seed", "gender", "success")]
     out = {k: mean_sem([r[k] for r in rows]) for k in keys}
+    out["in_play"] = mean_sem([total - r["delivered"] - r["spilled"] for r in rows])
     out["delivered_share"] = [round(v / total, 3) if v is not None else None for v in out["delivered"]]
     out["successes"] = f"{sum(r['success'] for r in rows)} of {len(rows)}"
     return {"summary": True, **out}
 
 
 def summarize(paths: list[str]) -> None:
-    """Per simulator and variant, the summary of the episodes in ``paths`` (this script's JSON lines), and each
-    variant's delivered water against the reference's with Welch's 95 % interval (distributions: other starts)."""
+    """Per simulator and variant, the summary of the episodes in ``paths`` (this script's JSON lines), and each of
+    our variants' delivered water against each reference's with Welch's 95 % interval (distributions: other
+    starts)."""
     from sb3_humanaware.experiments.results import welch  # our venv only (the reference's has no SB3)
 
     groups: dict[str, list[dict[str, Any]]] = {}
@@ -201,12 +222,13 @@ def summarize(paths: list[str]) -> None:
         if len(set(seeds)) != len(seeds):
             raise SystemExit(f"{name}: seeds {seeds} repeat; give each episode once")
         print(json.dumps({"group": name, "seeds": f"{seeds[0]}-{seeds[-1]} ({len(seeds)})", **summary(rows)}))
-    reference = groups.get("reference AG 1.0")
-    for name, rows in groups.items():
-        if reference and rows is not reference:
-            difference, half = welch([r["delivered"] for r in reference], [r["delivered"] for r in rows])
-            print(json.dumps({"delivered, minus the reference's": name, "difference": round(difference, 2),
-                              "welch_95": round(half, 2)}))
+    references = {name: rows for name, rows in groups.items() if name.startswith("reference")}
+    for reference, theirs in references.items():
+        for name, rows in groups.items():
+            if name not in references:
+                difference, half = welch([r["delivered"] for r in theirs], [r["delivered"] for r in rows])
+                print(json.dumps({"delivered of": name, "minus": reference, "difference": round(difference, 2),
+                                  "welch_95": round(half, 2)}))
 
 
 def side_by_side_parser(description: str, seeds: int) -> argparse.ArgumentParser:
@@ -234,20 +256,27 @@ def main() -> None:
     parser.add_argument("--robot", default="sawyer")
     parser.add_argument("--policy", choices=["lip", "random"], default="lip",
                         help="ours only: the lip pour, or random arm actions (seeded by the episode's seed)")
+    parser.add_argument("--reference-person", choices=["static", "controllable"], default="static",
+                        help="reference only: AG's robot-only env (its person rigid) or its co-optimisation env "
+                             "(the head driven, as in ours)")
+    parser.add_argument("--without-person-contact", action="store_true",
+                        help="the cup and the water pass through the person (which part of a result is the face's)")
     args = parse(parser)
     if args.summarize:
         return summarize(args.summarize)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
+    contact = not args.without_person_contact
     if args.sim == "ours":
         env = VARIANTS[args.variant](robot=args.robot, impairment="none", terminate_on_success=False)
-        run: Callable[[int], dict[str, Any]] = lambda seed: ours_episode(env, seed, args.policy)  # noqa: E731
+        run: Callable[[int], dict[str, Any]] = lambda seed: ours_episode(env, seed, args.policy, contact)  # noqa: E731
     else:
-        run = lambda seed: reference_episode(args.robot, seed)  # noqa: E731
+        run = lambda seed: reference_episode(args.robot, seed, contact, args.reference_person)  # noqa: E731
+    reference = "AG 1.0" + (", person controllable" if args.reference_person == "controllable" else "")
+    variant = (args.variant if args.sim == "ours" else reference) + ("" if contact else " without person contact")
     rows = []
     for seed in seeds:
         rows.append(run(seed))
-        print(json.dumps({"sim": args.sim, "variant": args.variant if args.sim == "ours" else "AG 1.0", **rows[-1]}),
-              flush=True)
+        print(json.dumps({"sim": args.sim, "variant": variant, **rows[-1]}), flush=True)
     print(json.dumps(summary(rows)), flush=True)
 
 

@@ -32,9 +32,19 @@ def load_harness() -> Any:
 
 
 def make_env(task: str, robot: str = "sawyer", gender: str = "male", impairment: str = "none",
-             seed: int = 0) -> Any:
-    """A reset reference env with a fixed gender and impairment (AG draws both at random by default)."""
+             seed: int = 0, person: str = "static") -> Any:
+    """A reset reference env with a fixed gender and impairment (AG draws both at random by default).
+
+    ``person``: ``"static"``, AG's robot-only env (``DrinkingSawyerEnv``: the person is not controllable, every
+    joint massless and rigid), or ``"controllable"``, its co-optimisation env (``DrinkingSawyerHumanEnv``: the
+    task's joints, the head in Feeding and Drinking, carry mass and are driven by 1 N·m motors, as in ours); its
+    ``step`` takes and returns dicts keyed ``robot`` and ``human``.
+    """
+    if person not in ("static", "controllable"):
+        raise ValueError(f"person must be 'static' or 'controllable', got {person!r}")
     harness = load_harness()
+    import importlib
+
     from assistive_gym.envs.env import AssistiveEnv
 
     build = _ORIGINAL_BUILD.setdefault("build", AssistiveEnv.build_assistive_env)
@@ -43,7 +53,11 @@ def make_env(task: str, robot: str = "sawyer", gender: str = "male", impairment:
         return build(self, furniture_type, fixed_human_base, impairment, gender)
 
     AssistiveEnv.build_assistive_env = build_with
-    env = harness.make(task, robot)
+    if person == "static":
+        env = harness.make(task, robot)
+    else:
+        module, prefix = harness.TASKS[task]
+        env = getattr(importlib.import_module(f"assistive_gym.envs.{module}"), f"{prefix}{harness.ROBOTS[robot]}HumanEnv")()
     env.seed(seed)
     env.reset()
     return env

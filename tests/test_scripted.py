@@ -155,10 +155,11 @@ def test_the_committed_lip_pours_give_the_fidelity_table_in_the_docs(capsys, mon
     assert (no_nose["delivered_share"][0], no_nose["successes"]) == (0.915, "25 of 30")
     assert (cone["delivered_share"][0], cone["successes"]) == (0.968, "29 of 30")
     assert (reference["delivered_share"][0], reference["successes"]) == (0.77, "23 of 30")
-    differences = {line["delivered, minus the reference's"]: line for line in lines if "difference" in line}
-    assert (differences["ours faithful"]["difference"], differences["ours faithful"]["welch_95"]) == (8.7, 8.21)
-    assert (differences["ours no_nose"]["difference"], differences["ours no_nose"]["welch_95"]) == (9.27, 8.09)
-    assert (differences["ours cone"]["difference"], differences["ours cone"]["welch_95"]) == (12.67, 7.21)
+    differences = {(line["delivered of"], line["minus"]): (line["difference"], line["welch_95"])
+                   for line in lines if "difference" in line}
+    assert differences[("ours faithful", "reference AG 1.0")] == (8.7, 8.21)
+    assert differences[("ours no_nose", "reference AG 1.0")] == (9.27, 8.09)
+    assert differences[("ours cone", "reference AG 1.0")] == (12.67, 7.21)
     docs = (root / "docs" / "benchmarks.md").read_text()
     assert "| ours, faithful (today's cup and the face with its nose) | 58.0 ± 2.2 (91 %) | 5.9 ± 2.2 | 24 of 30 |" in docs
     assert "| ours, today's cup, the face without the nose (`--variant no_nose`) | 58.6 ± 2.1 (92 %) | 5.3 ± 2.1 | 25 of 30 |" in docs

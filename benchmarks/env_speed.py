@@ -27,8 +27,8 @@ from stable_baselines3.common.vec_env import SubprocVecEnv
 # emulated, so that food and water settle as in the fork), env steps per CPU-second incl. reset, random actions:
 # `python3 bench.py --task T --episodes 5` (steps_per_cpu_s_excl_emulation), measured beside this script on the
 # same idle machine (docs/benchmarks.md, "Environment speed"). No reference figures for the other robots.
-# 2026-12-20, 3 episodes from seed 0 (the machine was slower that day than on earlier ones: compare the ratio).
-REFERENCE_FEEDING, REFERENCE_DRINKING, REFERENCE_BED_BATHING = 26.04, 7.28, 21.66
+# 2026-12-21, 3 episodes from seed 0 (this machine's speed varies from day to day: compare the ratio column).
+REFERENCE_FEEDING, REFERENCE_DRINKING, REFERENCE_BED_BATHING = 28.03, 6.24, 18.48
 #: (env id, env kwargs, the reference's figure for the same task and robot)
 ROWS: list[tuple[str, dict[str, Any], float | None]] = [
     ("humanaware/FeedingSawyer-v0", {}, REFERENCE_FEEDING),

@@ -148,9 +148,10 @@ def test_the_committed_lip_pours_give_the_fidelity_table_in_the_docs(capsys, mon
     fidelity.summarize(sorted(str(p) for p in (root / "results" / "drinking_fidelity").glob("*.jsonl")))
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     summaries = {line["group"]: line for line in lines if "group" in line}
-    ours, no_nose, cone, reference = (summaries[g] for g in ("ours faithful", "ours no_nose", "ours cone",
-                                                             "reference AG 1.0"))
-    assert (ours["seeds"], no_nose["seeds"], cone["seeds"], reference["seeds"]) == ("0-29 (30)",) * 4
+    ours, no_nose, cone, reference, controllable = (summaries[g] for g in (
+        "ours faithful", "ours no_nose", "ours cone", "reference AG 1.0", "reference AG 1.0, person controllable"))
+    assert {group["seeds"] for group in (ours, no_nose, cone, reference, controllable)} == {"0-29 (30)"}
+    assert (controllable["delivered_share"][0], controllable["successes"]) == (0.84, "25 of 30")
     assert (ours["delivered_share"][0], ours["successes"]) == (0.906, "24 of 30")
     assert (no_nose["delivered_share"][0], no_nose["successes"]) == (0.915, "25 of 30")
     assert (cone["delivered_share"][0], cone["successes"]) == (0.968, "29 of 30")
@@ -158,13 +159,15 @@ def test_the_committed_lip_pours_give_the_fidelity_table_in_the_docs(capsys, mon
     differences = {(line["delivered of"], line["minus"]): (line["difference"], line["welch_95"])
                    for line in lines if "difference" in line}
     assert differences[("ours faithful", "reference AG 1.0")] == (8.7, 8.21)
+    assert differences[("ours faithful", "reference AG 1.0, person controllable")] == (4.23, 6.48)
     assert differences[("ours no_nose", "reference AG 1.0")] == (9.27, 8.09)
     assert differences[("ours cone", "reference AG 1.0")] == (12.67, 7.21)
     docs = (root / "docs" / "benchmarks.md").read_text()
     assert "| ours, faithful (today's cup and the face with its nose) | 58.0 ± 2.2 (91 %) | 5.9 ± 2.2 | 24 of 30 |" in docs
     assert "| ours, today's cup, the face without the nose (`--variant no_nose`) | 58.6 ± 2.1 (92 %) | 5.3 ± 2.1 | 25 of 30 |" in docs
     assert "| ours, the former cone (`--variant cone`) | 62.0 ± 0.9 (97 %) | 2.0 ± 0.9 | 29 of 30 |" in docs
-    assert "+8.7 ± 8.2 particles" in docs and "without the nose +9.3 ± 8.1, the former cone +12.7 ± 7.2" in docs
+    assert "+4.2 ± 6.5 particles of 64" in docs and "ours delivers +8.7 ± 8.2" in docs
+    assert "| reference (AG 1.0), person controllable (`DrinkingSawyerHumanEnv`, as ours) | 53.8 ± 2.5 (84 %) |" in docs
 
 
 def test_the_committed_tilt_probes_give_the_outflow_table_in_the_docs(capsys, monkeypatch):

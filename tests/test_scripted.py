@@ -213,3 +213,60 @@ def test_drinkings_face_in_front_of_the_mouth_is_the_references(monkeypatch):
         env.close()
         assert np.abs(ours - reference[gender])[heights].max() <= 0.4, (gender, ours, reference[gender])
         assert np.abs(no_nose[gender] - reference[gender])[heights].max() > 0.4, gender
+
+
+def _leaning_cup(heading_deg: float, tilt_deg: float) -> tuple[float, ...]:
+    """An upright cup's orientation tilted ``tilt_deg``, its top leaning towards the world heading ``heading_deg``
+    (0: +y, the person's side; 90: +x)."""
+    import pybullet as p
+
+    heading = np.deg2rad(heading_deg)
+    lean_axis = np.cross([np.sin(heading), np.cos(heading), 0.0], [0.0, 0.0, -1.0])
+    return p.getQuaternionFromAxisAngle(lean_axis.tolist(), np.deg2rad(tilt_deg))
+
+
+@pytest.mark.parametrize("wobble_deg", [0.0, 0.05, 0.5, 2.0])
+@pytest.mark.parametrize("wobble_towards_deg", [0.0, 90.0, 180.0])
+def test_a_nearly_upright_cups_lip_stays_on_the_side_towards_the_person(wobble_deg, wobble_towards_deg):
+    """A wobble of a few degrees in any direction must not swing the lip round the rim (it made the lip pour
+    aim one rim point at its waypoint while it measured another, and stall: seeds 6, 11, 24 of the 30)."""
+    from humanaware_envs.scripted import lowest_rim_point
+
+    rim, towards = (0.1275, 0.044), np.array([0.0, 1.0, 0.0])
+    point = lowest_rim_point(_leaning_cup(wobble_towards_deg, wobble_deg), rim, towards)
+    assert point[2] == pytest.approx(rim[0]) and np.hypot(*point[:2]) == pytest.approx(rim[1])
+    assert point[:2] @ towards[:2] / rim[1] > 0.9  # on the person's side (the cup's body frame is the world's here)
+
+
+@pytest.mark.parametrize("tilt_deg", [10.0, 45.0, 90.0])
+def test_a_tilted_cups_lip_is_its_rims_lowest_point(tilt_deg):
+    """Tilted towards the person, the lowest point itself; tilted another way, at most the blend's angle
+    (``atan(sin LEVEL_TILT / sin tilt)``) round the rim from it."""
+    import pybullet as p
+    from humanaware_envs.scripted import LEVEL_TILT, lowest_rim_point
+
+    rim = (0.1275, 0.044)
+    angles = np.linspace(0.0, 2 * np.pi, 3600, endpoint=False)
+    circle = np.stack([rim[1] * np.cos(angles), rim[1] * np.sin(angles), np.full_like(angles, rim[0])], axis=1)
+    for heading, bound in ((0.0, 0.2), (90.0, None), (200.0, None)):  # 0: towards the person
+        orientation = _leaning_cup(heading, tilt_deg)
+        rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+        lowest = circle[np.argmin((circle @ rotation.T)[:, 2])]
+        point = lowest_rim_point(orientation, rim, np.array([0.0, 1.0, 0.0]))
+        apart = np.rad2deg(np.arccos(np.clip(point[:2] @ lowest[:2] / rim[1] ** 2, -1.0, 1.0)))
+        blend = np.rad2deg(np.arctan(np.sin(LEVEL_TILT) / np.sin(np.deg2rad(tilt_deg))))
+        assert apart <= (bound if bound is not None else blend + 0.2), (heading, apart, blend)
+
+
+def test_the_lip_pour_reaches_its_waypoint_where_a_wobble_stalled_it():
+    """DrinkingSawyer seed 6 (docs/benchmarks.md, "Lip pour, 30 seeds"): the arm stopped 6 cm from its waypoint,
+    aiming one rim point at it while measuring another, and never poured."""
+    from humanaware_envs.scripted import ScriptedDrinker
+
+    env = gym.make("humanaware/DrinkingSawyer-v0", impairment="none", terminate_on_success=False)
+    env.reset(seed=6)
+    drinker = ScriptedDrinker(env.unwrapped)
+    for _ in range(60):
+        env.step(drinker())
+    assert drinker.pour.phase == "pour"
+    env.close()

@@ -9,6 +9,7 @@ next to the repository).
 """
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 from pathlib import Path
@@ -43,8 +44,6 @@ def make_env(task: str, robot: str = "sawyer", gender: str = "male", impairment:
     if person not in ("static", "controllable"):
         raise ValueError(f"person must be 'static' or 'controllable', got {person!r}")
     harness = load_harness()
-    import importlib
-
     from assistive_gym.envs.env import AssistiveEnv
 
     build = _ORIGINAL_BUILD.setdefault("build", AssistiveEnv.build_assistive_env)
@@ -57,7 +56,8 @@ def make_env(task: str, robot: str = "sawyer", gender: str = "male", impairment:
         env = harness.make(task, robot)
     else:
         module, prefix = harness.TASKS[task]
-        env = getattr(importlib.import_module(f"assistive_gym.envs.{module}"), f"{prefix}{harness.ROBOTS[robot]}HumanEnv")()
+        envs = importlib.import_module(f"assistive_gym.envs.{module}")
+        env = getattr(envs, f"{prefix}{harness.ROBOTS[robot]}HumanEnv")()
     env.seed(seed)
     env.reset()
     return env

@@ -286,7 +286,12 @@ _Shape = tuple  # ("capsule", r, L, pos, orn) | ("sphere", r, pos)
 
 def face_links(spec: HumanSpec) -> tuple[int, ...]:
     """The links of the spec's face spheres, in the order of ``spec.face``."""
-    return tuple(range(FIRST_FACE_LINK, FIRST_FACE_LINK + len(spec.face)))
+    return tuple(range(FIRST_FACE_LINK, _num_links(spec)))
+
+
+def _num_links(spec: HumanSpec) -> int:
+    """Links of the multibody (``p.getNumJoints``): the 42 joints' and the face spheres'."""
+    return FIRST_FACE_LINK + len(spec.face)
 
 
 def _head_shapes(spec: HumanSpec) -> list[_Shape]:
@@ -323,7 +328,7 @@ def _link_shapes(spec: HumanSpec) -> dict[int, list[_Shape]]:
 def _joint_positions(spec: HumanSpec) -> list[tuple[float, float, float]]:
     """Joint (link frame) position of every link (the joints' and the face's) relative to its parent."""
     s = spec
-    pos = [(0.0, 0.0, 0.0)] * (NUM_JOINTS + len(s.face))
+    pos = [(0.0, 0.0, 0.0)] * _num_links(s)
     for side, sign in ((0, -1.0), (10, 1.0)):
         pos[side + 0] = (0.0, 0.0, s.pecs_z)
         pos[side + 3] = (sign * s.shoulder_x, 0.0, 0.0)
@@ -459,7 +464,7 @@ def build_human(client: int, gender: str, controllable: Sequence[int],
     if base_pos is None:
         base_pos = (0.0, 0.0, spec.spawn_z)
     shapes = {link: _make_shape(client, sh, _SKIN) for link, sh in _link_shapes(spec).items()}
-    num_links, num_face = NUM_JOINTS + len(spec.face), len(spec.face)
+    num_links, num_face = _num_links(spec), len(spec.face)
     masses = [spec.mass * MASS_FRACTIONS.get(j, 0.0) if j in ctrl_set else 0.0 for j in range(num_links)]
     col = [shapes[j][0] if j in shapes else -1 for j in range(num_links)]
     vis = [shapes[j][1] if j in shapes else -1 for j in range(num_links)]
@@ -516,7 +521,7 @@ class Human:
         #: the face spheres' links; the head's (cranium and face); all links (``p.getNumJoints``)
         self.face_links = face_links(self.spec)
         self.head_links = (HEAD,) + self.face_links
-        self.num_links = NUM_JOINTS + len(self.face_links)
+        self.num_links = _num_links(self.spec)
         self.base_lower = np.deg2rad(BASE_LOWER_DEG)
         self.base_upper = np.deg2rad(BASE_UPPER_DEG)
         self.limit_scale = 1.0

@@ -274,10 +274,10 @@ class Study:
         has started (done, training or paused), side by side: per bin of ``bin_steps`` steps, each run's episode
         count and its means of ``metrics`` (columns of ``episodes.csv``). Each run trains with its own co-trained
         person, so this is the direction of training, not an evaluation."""
-        runs = {arm: self.spec(arm, env, setting, seed, budget) for arm in self.arms}
-        episodes = {arm: training_episodes(spec.folder(self.runs_root / self.study_of(spec)))
-                    for arm, spec in runs.items() if (spec.folder(self.runs_root / self.study_of(spec))
-                                                      / "run.json").is_file()}
+        specs = {arm: self.spec(arm, env, setting, seed, budget) for arm in self.arms}
+        folders = {arm: spec.folder(self.runs_root / self.study_of(spec)) for arm, spec in specs.items()}
+        episodes = {arm: training_episodes(folder) for arm, folder in folders.items()
+                    if (folder / "run.json").is_file()}
         if not episodes:
             raise FileNotFoundError(f"no run of {self.name} on {env}, {setting}, seed {seed} has started")
         columns = {key for key, _ in COLUMNS} | {"success"}

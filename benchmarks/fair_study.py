@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import sys
 
+from sb3_humanaware.experiments.results import settings_with_headroom
 from sb3_humanaware.experiments.study import Stage, Study
 
 ENV = "humanaware/FeedingSawyer-v0"
@@ -40,6 +41,11 @@ ARMS = {
     "maddpg": ("maddpg", {}),
 }
 OURS = tuple(arm for arm in ARMS if arm not in ("td3", "maddpg"))
+HEADROOM_SEEDS, ENOUGH_HEADROOM = (0, 1, 2), 5.0
+#: The rule fixed before the headroom stage's data (results/fair30/FINDINGS.md, 2026-12-21 13:30 UTC): a setting is
+#: confirmatory if co-opt − PPO, its mean over the headroom stage's 3 seeds, is at least 5. Read from the collected
+#: results, so that the plan goes on by itself once they are in.
+CONFIRMATORY = settings_with_headroom("results/fair30", ENV, HEADROOM_SEEDS, ENOUGH_HEADROOM)
 
 STUDY = Study(
     name="fair30", pilot="pilot30", arms=ARMS, budgets={ENV: BUDGET},
@@ -53,16 +59,17 @@ STUDY = Study(
               why="the issue's two targets on the one headroom measured (setting1, seed 0: +6.4 ± 2.8), before "
                   "36 CPU-hours of headroom seeds: a method that misses them is found 7 sessions sooner; the "
                   "runs are the confirmatory stage's seed 0 should setting1 keep its headroom over 3 seeds"),
-        Stage("headroom", HEADROOM, (ENV,), ("setting1", "setting2"), (0, 1, 2),
+        Stage("headroom", HEADROOM, (ENV,), ("setting1", "setting2"), HEADROOM_SEEDS,
               why="co-opt − PPO with 3 seeds where the stakes are large (PPO's weighted penalties −22.5 on "
                   "setting1, −21.6 to −30.5 on setting2)"),
         Stage("headroom, small stakes", HEADROOM, (ENV,), ("setting0", "setting3", "setting4"), (0,),
               why="one seed each: PPO's weighted penalties (−3.6, −0.4, −1.1) bound the headroom below 5 already "
                   "(co-opt can win back at most PPO's penalties plus the task reward PPO leaves)"),
-        Stage("confirmatory", OURS, (ENV,), (), (0, 1, 2, 3, 4),
-              why="every arm, 5 seeds, on the settings whose headroom is at least 5: named here once the headroom "
-                  "stage has measured them"),
-        Stage("Table 1's other rows", ("td3", "maddpg"), (ENV,), (), (0, 1),
+        Stage("confirmatory", OURS, (ENV,), tuple(CONFIRMATORY), (0, 1, 2, 3, 4),
+              why="every arm, 5 seeds, on the settings whose headroom over the headroom stage's 3 seeds is at "
+                  "least 5 (" + (", ".join(f"{s}: {h:+.1f}" for s, h in CONFIRMATORY.items()) or
+                                 "none yet: read from results/fair30 once both arms have the 3 seeds") + ")"),
+        Stage("Table 1's other rows", ("td3", "maddpg"), (ENV,), tuple(CONFIRMATORY), (0, 1),
               why="2 seeds each on the confirmatory settings, each in one go (TD3's checkpoints hold no replay "
                   "buffer; MADDPG has none)"),
     ),

@@ -20,10 +20,10 @@ def test_welch_interval_by_hand():
     assert math.isnan(results.welch([1.0], [2.0, 3.0])[1])
 
 
-def _record(folder, algo, seed, human_reward, name="", episodes=4, first_seed=2000):
-    run = {"algo": algo, "env": "humanaware/FeedingSawyer-v0", "setting": "setting1", "seed": seed,
+def _record(folder, algo, seed, human_reward, name="", episodes=4, first_seed=2000, setting="setting1"):
+    run = {"algo": algo, "env": "humanaware/FeedingSawyer-v0", "setting": setting, "seed": seed,
            "timesteps": 300000, "name": name, "params": {}, "config": None}
-    out = folder / (name or algo) / "humanaware-FeedingSawyer-v0" / "setting1" / f"seed{seed}"
+    out = folder / (name or algo) / "humanaware-FeedingSawyer-v0" / setting / f"seed{seed}"
     out.mkdir(parents=True)
     summary = {key: [value, value, value] for key, value in
                {"human_reward": human_reward, "success": 1.0, "penalty_particle_hit": 0.0,
@@ -56,6 +56,24 @@ def test_no_share_of_a_headroom_that_is_not_there(tmp_path):
     text = results.report(tmp_path)
     assert "| 1 / 1 | 110.0 | 108.0 | -2.0 | -12.0 |" in text  # one seed: no interval
     assert "| setting1 | humanaware_ppo | 1 | 112.0 | 2.0 | – |" in text
+
+
+def test_confirmatory_settings_are_those_whose_headroom_over_the_given_seeds_reaches_the_bar(tmp_path):
+    env = "humanaware/FeedingSawyer-v0"
+    # setting1: co-opt − PPO = 6, 4, 6 -> 5.33; setting2: 5, 5, 4 -> 4.67; setting3: seed 2's oracle missing
+    for setting, gaps in (("setting1", (6, 4, 6)), ("setting2", (5, 5, 4)), ("setting3", (9, 9, None))):
+        for seed, gap in enumerate(gaps):
+            _record(tmp_path, "ppo", seed, 100.0, setting=setting)
+            if gap is not None:
+                _record(tmp_path, "ppo_coopt", seed, 100.0 + gap, setting=setting)
+    chosen = results.settings_with_headroom(tmp_path, env, (0, 1, 2), 5.0)
+    assert list(chosen) == ["setting1"] and chosen["setting1"] == pytest.approx(16 / 3)
+    assert results.settings_with_headroom(tmp_path, env, (0, 1), 5.0) == {"setting1": 5.0, "setting2": 5.0,
+                                                                          "setting3": 9.0}  # the bar counts
+    _record(tmp_path, "ppo", 3, 90.0)  # a later seed of PPO alone (a confirmatory one) changes nothing
+    assert results.settings_with_headroom(tmp_path, env, (0, 1, 2), 5.0) == chosen
+    assert results.settings_with_headroom(tmp_path, "humanaware/DrinkingSawyer-v0", (0,), 5.0) == {}
+    assert results.settings_with_headroom(tmp_path / "none yet", env, (0,), 5.0) == {}
 
 
 def test_runs_evaluated_differently_are_not_reported_together(tmp_path):

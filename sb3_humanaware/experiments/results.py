@@ -195,6 +195,27 @@ def headroom_table(records: list[dict[str, Any]]) -> str:
                            "PPO's weighted penalties"], rows)
 
 
+def settings_with_headroom(results: str | Path, env: str, seeds: tuple[int, ...], at_least: float,
+                           evaluation: str = "eval") -> dict[str, float]:
+    """The settings of ``env`` whose headroom reaches ``at_least``, with that headroom: the mean over ``seeds`` of
+    co-opt − PPO human reward (each seed's ``evaluation``), for settings where both arms have every one of
+    ``seeds`` collected; other settings are not measured yet and not returned. Only ``seeds`` count, so that
+    later seeds of the two arms (a confirmatory stage's) do not change a decision already taken."""
+    collected = Path(results)
+    records = _records(collected, evaluation) if collected.is_dir() else []
+    chosen = {}
+    for (run_env, setting), arms in sorted(_by_condition(records).items()):
+        if run_env != env:
+            continue
+        ppo, oracle = ({r["run"]["seed"]: r["means"]["human_reward"] for r in arms.get(arm, [])}
+                       for arm in (BASELINE, ORACLE))
+        if all(seed in ppo and seed in oracle for seed in seeds):
+            headroom = float(np.mean([oracle[seed] - ppo[seed] for seed in seeds]))
+            if headroom >= at_least:
+                chosen[setting] = headroom
+    return chosen
+
+
 _PAIRED = ["human_reward", "task_reward", *(key for key, _ in COLUMNS if key.startswith("penalty_"))]
 _PAIRED_REST = ["task reward", *(dict(COLUMNS)[key] for key in _PAIRED[2:])]  # the headers after the human reward's
 

@@ -50,6 +50,18 @@ def test_headroom_and_its_share_are_over_seeds(tmp_path):
     assert "| setting1 | ppo_coopt | 2 | 119.0 ± 12.7 | 18.0 ± 6.1 | – |" in text  # the oracle's share is no news
 
 
+def test_each_runs_compute_counts_the_steps_of_every_start_over_their_cpu_seconds(tmp_path):
+    _record(tmp_path, "ppo", 0, 100.0)
+    _record(tmp_path, "ppo_coopt", 0, 110.0)  # from before compute.json: no speed, no CPU
+    starts = [{"wall_s": 110.0, "cpu_s": 100.0, "steps_from": 0, "steps_to": 12000},  # resumed at its checkpoint:
+              {"wall_s": 320.0, "cpu_s": 300.0, "steps_from": 10000, "steps_to": 30000, "cpu": "EPYC (model 17)"}]
+    (tmp_path / "ppo" / "humanaware-FeedingSawyer-v0" / "setting1" / "seed0" / "compute.json").write_text(json.dumps(starts))
+    table = results.report(tmp_path).split("### Compute, run by run")[1]
+    # (12000 + 20000) steps over 400 CPU-s: 80 per CPU-s; the summary's 300,000 steps and hours as collected
+    assert "| FeedingSawyer-v0 | setting1 | ppo | 0 | 300,000 | 2 | 0.50 | 0.50 | 80 | EPYC (model 17) (1); not recorded (1) |" in table
+    assert "| FeedingSawyer-v0 | setting1 | ppo_coopt | 0 | 300,000 | – | 0.50 | 0.50 | – | – |" in table
+
+
 def test_no_share_of_a_headroom_that_is_not_there(tmp_path):
     for algo, reward in (("ppo", 110.0), ("ppo_coopt", 108.0), ("humanaware_ppo", 112.0)):
         _record(tmp_path, algo, 0, reward)

@@ -319,6 +319,26 @@ def compute_table(records: list[dict[str, Any]]) -> str:
     return markdown_table(["arm", "runs", "steps", "training wall h", "CPU h"], rows) + (f"\n\n{note}" if note else "")
 
 
+def runs_compute_table(records: list[dict[str, Any]]) -> str:
+    """Run by run: its starts, training wall and CPU hours, and its speed in env steps trained per CPU-second (the
+    steps of every start, those retrained after a checkpoint included, over the starts' CPU seconds), with the
+    CPUs it ran on: the same run costs up to twice as many CPU-hours on one host as on another."""
+    rows = []
+    for r in sorted(records, key=lambda r: (r["run"]["env"], r["run"]["setting"], r["run"]["name"] or r["run"]["algo"],
+                                            r["run"]["seed"])):
+        starts, summary = r.get("starts", []), r["summary"]
+        cpu_s = sum(start["cpu_s"] for start in starts)
+        trained = sum(start["steps_to"] - start["steps_from"] for start in starts)
+        cpus = Counter(start.get("cpu", "not recorded") for start in starts)
+        rows.append([r["run"]["env"].removeprefix("humanaware/"), r["run"]["setting"], r["run"]["name"] or r["run"]["algo"],
+                     str(r["run"]["seed"]), f"{summary.get('steps', 0):,}", str(len(starts) or "–"),
+                     f"{summary.get('wall_hours', math.nan):.2f}", f"{summary.get('cpu_hours') or math.nan:.2f}",
+                     f"{trained / cpu_s:.0f}" if cpu_s else "–",
+                     "; ".join(f"{cpu} ({count})" for cpu, count in sorted(cpus.items())) or "–"])
+    return markdown_table(["env", "setting", "arm", "seed", "steps", "starts", "training wall h", "CPU h",
+                           "steps per CPU-s", "CPU (starts)"], rows)
+
+
 def report(results: str | Path, evaluation: str = "eval", common: str | None = None,
            paper_tables: tuple[int, ...] = (1, 4)) -> str:
     """Markdown from the collected runs below ``results``: headroom, arms, the paper's tables ``paper_tables``
@@ -354,5 +374,5 @@ def report(results: str | Path, evaluation: str = "eval", common: str | None = N
         except ValueError as why:
             parts.append(f"### Table {number}\n\nNot made: {why}.")
     parts += ["### The estimate at the end of training", estimate_table(records),
-              "### Compute", compute_table(records)]
+              "### Compute", compute_table(records), "### Compute, run by run", runs_compute_table(records)]
     return "\n\n".join(parts) + "\n"
